@@ -1,0 +1,302 @@
+"""The `sweep` command line: thin typer commands that parse arguments and call the library.
+
+Every command turns an `InputError` into one sentence on stderr and exit code 2, with no
+traceback; the library itself never imports typer.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, TypeVar
+
+import typer
+
+from truckride_sweep.errors import InputError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+app = typer.Typer(
+    name="sweep",
+    help="Batch ride and road-damage sweeps of a two-axle truck on adaptive foot-print tires.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+roads_app = typer.Typer(help="List, inspect and generate road profiles.", no_args_is_help=True)
+app.add_typer(roads_app, name="roads")
+
+
+def fail(message: str) -> None:
+    """Print one plain sentence on stderr and exit with code 2."""
+    typer.echo(f"error: {message}", err=True)
+    raise typer.Exit(code=2)
+
+
+def handle_errors(func: F) -> F:
+    """Decorator: report `InputError` (and a missing file) as one sentence with exit code 2."""
+
+    @functools.wraps(func)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return func(*args, **kwargs)
+        except InputError as exc:
+            fail(str(exc))
+        except FileNotFoundError as exc:
+            fail(f"file not found: {exc.filename or exc}; check the path.")
+
+    return wrapper  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------- modes
+@app.command("modes")
+@handle_errors
+def modes_cmd(
+    preset: str = typer.Option("thesis-truck", help="Vehicle preset."),
+    set_: list[str] = typer.Option(
+        [], "--set", help="Override a vehicle parameter, e.g. --set k_susp_f_npm=300e3."
+    ),
+    tire: str = typer.Option(
+        "both", help="Tire stiffness used: 'linear' (k_t), 'footprint' (tangent) or 'both'."
+    ),
+) -> None:
+    """Print the natural frequencies and mode shapes of the linearised 4-DOF model."""
+    from truckride_sweep.modes import format_modes_table, modal_analysis
+    from truckride_sweep.vehicle import get_preset
+
+    vehicle = get_preset(preset, **parse_assignments(set_))
+    if tire not in ("linear", "footprint", "both"):
+        raise InputError(f"--tire must be 'linear', 'footprint' or 'both', not {tire!r}.")
+    kinds = ["linear", "footprint"] if tire == "both" else [tire]
+    for kind in kinds:
+        typer.echo(format_modes_table(modal_analysis(vehicle, tire_stiffness=kind)))
+        typer.echo("")
+
+
+def parse_assignments(items: list[str]) -> dict[str, float]:
+    """Parse `name=value` pairs given on the command line into floats."""
+    out: dict[str, float] = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise InputError(f"--set expects name=value, got {item!r}.")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            raise InputError(f"--set {name.strip()} needs a number, got {value!r}.") from None
+    return out
+
+
+# --------------------------------------------------------------------------- roads
+# (commands of the `sweep roads` sub-app live in this section)
+
+
+@roads_app.command("list")
+@handle_errors
+def roads_list_cmd() -> None:
+    """List the shipped roads: length, spacing, RI, IRI and ISO 8608 class."""
+    from truckride_sweep.road import load_road, shipped_road_names
+    from truckride_sweep.roughness import format_summary_table, road_summary
+
+    names = shipped_road_names()
+    if not names:
+        raise InputError("no shipped roads found; set TRUCKRIDE_ROADS_DIR to the roads/ folder.")
+    typer.echo(format_summary_table([road_summary(load_road(n)) for n in names]))
+
+
+@roads_app.command("show")
+@handle_errors
+def roads_show_cmd(
+    road: str = typer.Argument(..., help="A shipped road name or a profile file."),
+    units: str = typer.Option(
+        None, help="Units of a file without unit header: 'mm' (elevation) or 'ft/in'."
+    ),
+    plot: str = typer.Option(
+        None, help="PNG file for the PSD figure (default <name>_psd.png in the current folder)."
+    ),
+    no_plot: bool = typer.Option(False, "--no-plot", help="Do not write the PSD figure."),
+    segment_m: float = typer.Option(100.0, help="IRI segment length (m)."),
+) -> None:
+    """Show one road: summary, IRI per segment, PSD against the ISO 8608 classes, PSD figure."""
+    from pathlib import Path
+
+    from truckride_sweep.road import load_road
+    from truckride_sweep.roughness import (
+        fit_iso8608,
+        format_summary_table,
+        iri_segments_mkm,
+        plot_psd,
+        profile_psd,
+        psd_class_table,
+        road_summary,
+    )
+
+    profile = load_road(road, units=units)
+    typer.echo(format_summary_table([road_summary(profile)]))
+    for note in profile.metadata.get("notes", []):
+        typer.echo(f"note: {note}")
+    if profile.length_m >= 11.0:
+        seg = iri_segments_mkm(profile, segment_m)
+        if len(seg):
+            typer.echo(f"\nIRI per {segment_m:g} m segment (m/km):")
+            typer.echo(seg.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    psd = profile_psd(profile)
+    table = psd_class_table(profile, psd=psd)
+    if len(table):
+        fit = fit_iso8608(psd)
+        typer.echo(
+            f"\nISO 8608 (w = 2 fit over 0.011-2.83 cycles/m): Gd(n0) = "
+            f"{float(fit['gd_n0_m3']):.3g} m^3, class {fit['iso_class']}; free fit "
+            f"w = {float(fit['waviness_free']):.2f}."
+        )
+        shown = table[["band_centre_cpm", "n_bins", "psd_mean_m3", "gd_n0_equiv_m3", "iso_class"]]
+        typer.echo(shown.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
+    if not no_plot:
+        out = Path(plot) if plot else Path(f"{profile.name}_psd.png")
+        typer.echo(f"\nPSD figure: {plot_psd(profile, out, psd=psd)}")
+
+
+@roads_app.command("generate")
+@handle_errors
+def roads_generate_cmd(
+    output: str = typer.Option(..., "--output", "-o", help="Output file (.csv, .parquet, .erd)."),
+    road_class: str = typer.Option(None, "--class", help="ISO 8608 class A-H (geometric mean)."),
+    gd_n0: float = typer.Option(None, "--gd-n0", help="Gd(n0) in m^3 at n0 = 0.1 cycles/m."),
+    target_ri: float = typer.Option(None, help="Scale to this thesis RI (m/km)."),
+    target_iri: float = typer.Option(None, help="Scale to this IRI (m/km)."),
+    length_m: float = typer.Option(500.0, help="Length (m)."),
+    spacing_m: float = typer.Option(0.05, help="Spacing (m)."),
+    seed: int = typer.Option(1, help="Random seed (non-negative integer)."),
+    waviness: float = typer.Option(2.0, help="ISO 8608 waviness w."),
+    n_min_cpm: float = typer.Option(0.011, help="Lowest synthesised wavenumber (cycles/m)."),
+    n_max_cpm: float = typer.Option(2.83, help="Highest synthesised wavenumber (cycles/m)."),
+    name: str = typer.Option(None, help="Road name stored in the file."),
+) -> None:
+    """Generate an ISO 8608 random profile, optionally scaled to a target RI or IRI."""
+    from truckride_sweep.road import write_road
+    from truckride_sweep.roughness import (
+        format_summary_table,
+        road_summary,
+        scale_to_iri,
+        scale_to_ri,
+        synthesize_iso8608,
+    )
+
+    if target_ri is not None and target_iri is not None:
+        raise InputError("give --target-ri or --target-iri, not both.")
+    if road_class is not None and gd_n0 is not None:
+        raise InputError("give --class or --gd-n0, not both.")
+    if road_class is None and gd_n0 is None:
+        if target_ri is None and target_iri is None:
+            raise InputError("give --class, --gd-n0, --target-ri or --target-iri.")
+        road_class = "A"  # only the shape matters before scaling
+    profile = synthesize_iso8608(
+        length_m=length_m,
+        seed=seed,
+        road_class=road_class,
+        gd_n0_m3=gd_n0,
+        spacing_m=spacing_m,
+        waviness=waviness,
+        n_min_cpm=n_min_cpm,
+        n_max_cpm=n_max_cpm,
+        name=name,
+    )
+    if target_ri is not None:
+        profile = scale_to_ri(profile, target_ri)
+    elif target_iri is not None:
+        profile = scale_to_iri(profile, target_iri)
+    path = write_road(profile, output)
+    typer.echo(format_summary_table([road_summary(profile)]))
+    typer.echo(
+        f"Gd(n0) = {profile.metadata['gd_n0_m3']:.4g} m^3 (as synthesised); "
+        f"written to {path}"
+    )
+
+
+# --------------------------------------------------------------------------- sweeps
+# (plan / run / summarize / sensitivity live in this section)
+
+def _plan_for(spec_path: Path):
+    from truckride_sweep.plan import load_spec, make_plan
+
+    return make_plan(load_spec(spec_path))
+
+
+@app.command("plan")
+@handle_errors
+def plan_cmd(
+    spec: Path = typer.Argument(..., help="Sweep spec (TOML)."),
+    out: Path | None = typer.Option(None, "--out", help="Results directory [results/<name>]."),
+    jobs: int = typer.Option(0, "-j", "--jobs", help="Workers for the estimate [all cores]."),
+) -> None:
+    """Expand and validate a sweep, write DIR/plan.parquet, print jobs, axes and an estimate."""
+    import os
+
+    from truckride_sweep.execute import _plan_metadata, resolve_out_dir
+    from truckride_sweep.plan import format_plan
+    from truckride_sweep.results import PLAN_FILE, write_table
+
+    plan = _plan_for(spec)
+    out_dir = resolve_out_dir(plan.spec.name, out)
+    path = write_table(plan.jobs, out_dir / PLAN_FILE, _plan_metadata(plan))
+    typer.echo(format_plan(plan, n_workers=jobs if jobs > 0 else (os.cpu_count() or 1)))
+    typer.echo(f"plan written to {path}")
+
+
+@app.command("run")
+@handle_errors
+def run_cmd(
+    spec: Path = typer.Argument(..., help="Sweep spec (TOML)."),
+    out: Path | None = typer.Option(None, "--out", help="Results directory [results/<name>]."),
+    jobs: int = typer.Option(-1, "-j", "--jobs", help="Parallel workers; -1 for all cores."),
+    backend: str = typer.Option("loky", help="Joblib backend: loky, threading or dask."),
+    scheduler: str | None = typer.Option(
+        None, help="Dask scheduler address (tcp://host:8786); default: a local cluster."
+    ),
+    batch_size: int | None = typer.Option(None, help="Jobs per task [automatic]."),
+    progress: bool = typer.Option(True, help="Show a progress bar on stderr."),
+) -> None:
+    """Run every job of a sweep not already done in DIR; write metrics.parquet (+ psd.parquet)."""
+    from truckride_sweep.execute import resolve_out_dir, run_sweep
+
+    plan = _plan_for(spec)
+    out_dir = resolve_out_dir(plan.spec.name, out)
+    res = run_sweep(plan, out_dir, n_jobs=jobs, backend=backend, scheduler=scheduler,
+                    batch_size=batch_size, progress=progress)
+    typer.echo(
+        f"sweep {plan.spec.name!r}: {res.n_jobs} jobs, {res.n_skipped} already done, "
+        f"{res.n_run} run, {res.n_failed} failed, {res.wall_s:.1f} s"
+    )
+    typer.echo(f"metrics: {res.metrics_path}")
+    if res.psd_path is not None:
+        typer.echo(f"psd: {res.psd_path}")
+
+
+@app.command("summarize")
+@handle_errors
+def summarize_cmd(
+    results_dir: Path = typer.Argument(..., help="Results directory of a finished sweep."),
+    by: str | None = typer.Option(
+        None, help="Comma-separated axes to tabulate against, e.g. speed_kmh,road."
+    ),
+    figures: bool = typer.Option(True, help="Draw PNG figures."),
+) -> None:
+    """Print tables of measures against the swept axes; write them as CSV and draw figures."""
+    from truckride_sweep.summarize import format_tables, summarize
+
+    axes = [a.strip() for a in by.split(",") if a.strip()] if by else None
+    summary = summarize(results_dir, by=axes, figures=figures)
+    typer.echo(format_tables(summary))
+    typer.echo(f"\n{len(summary.csv_files)} tables and {len(summary.figures)} figures in "
+               f"{summary.out_dir}")
+
+
+
+def main() -> None:
+    """Entry point of the `sweep` console script."""
+    app()
+
+
+if __name__ == "__main__":
+    main()

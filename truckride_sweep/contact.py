@@ -1,0 +1,277 @@
+"""Tire-road contact: the adaptive foot-print tire and the point-contact tire (MODEL.md section 3).
+
+The jitted functions here take only arrays and scalars and never validate: they are called from
+the time loop in `truckride_sweep.kernel`. `footprint_geometry` is the Python-level entry point for
+inspecting one contact (tests, plots); it validates its inputs.
+
+The road is a rigid polyline through uniformly spaced samples ``road_z[i]`` at ``x = i * dx``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from numba.core import types
+from numba.extending import intrinsic
+from scipy.ndimage import maximum_filter1d
+
+from truckride_sweep.errors import InputError
+
+#: Contact cases reported by `footprint_contact` (MODEL.md section 3, steps 2-4).
+CASE_NONE = 0  # no intersection: wheel hop
+CASE_POINTS = 1  # road vertices inside the circle: P1, P2 on the entering / leaving segments
+CASE_SEGMENT = 2  # no vertex inside, the segment under the centre cuts the circle
+
+
+@intrinsic
+def data_pointer(typingctx, arr):
+    """Raw float64 data pointer of a C-contiguous float64 array (jitted code only).
+
+    The kernel's inner functions are inlined into the time loop; handing them arrays would make
+    numba emit a reference-count increment and decrement (two atomic library calls) per array
+    argument and call, which costs more than the physics. A raw pointer is a plain scalar. The
+    caller keeps the array alive and guarantees every index is in range.
+    """
+    if not (isinstance(arr, types.Array) and arr.dtype == types.float64):
+        return None
+    sig = types.CPointer(types.float64)(arr)
+
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        return ary.data
+
+    return sig, codegen
+
+
+def shadow_halfwidth_samples(radius_m: float, spacing_m: float) -> int:
+    """Half-width, in samples, of a window that always covers a wheel's shadow [X_c-R, X_c+R]."""
+    return int(math.ceil(radius_m / spacing_m)) + 1
+
+
+def shadow_max(road_z: np.ndarray, radius_m: float, spacing_m: float) -> np.ndarray:
+    """Highest road elevation within a shadow-covering window around every sample.
+
+    ``out[i] = max(road_z[i-w : i+w+1])`` with ``w = shadow_halfwidth_samples``. The contact
+    search uses it to bound the part of the shadow in which a road vertex can be inside the
+    circle, so its cost follows the contact-patch length instead of the wheel diameter.
+    """
+    w = shadow_halfwidth_samples(radius_m, spacing_m)
+    return maximum_filter1d(np.asarray(road_z, dtype=np.float64), size=2 * w + 1, mode="nearest")
+
+
+@njit(nogil=True, cache=True, inline="always")
+def _segment_roots(ax, az, dz_seg, dx, r2):
+    """Roots u1 <= u2 of |A + u D|^2 = R^2 for D = (dx, dz_seg), or NaN when none (2.24)."""
+    a = dx * dx + dz_seg * dz_seg
+    b = ax * dx + az * dz_seg
+    c = ax * ax + az * az - r2
+    disc = b * b - a * c
+    if disc < 0.0:
+        return np.nan, np.nan
+    sq = math.sqrt(disc)
+    return (-b - sq) / a, (-b + sq) / a
+
+
+@njit(nogil=True, cache=True, inline="always")
+def footprint_contact(road_z, n, dx, zmax, xc, zc, r):
+    """Contact chord of a rigid circle on the road polyline (MODEL.md section 3; (2.17)-(2.24)).
+
+    Parameters
+    ----------
+    road_z : CPointer(float64)
+        Road elevations on a uniform grid, ``x_i = i * dx`` (`data_pointer` of the array).
+    n : int
+        Number of road samples.
+    dx : float
+        Road spacing, m.
+    zmax : CPointer(float64)
+        `shadow_max` of the road for this radius.
+    xc, zc : float
+        Wheel centre, m.
+    r : float
+        Wheel free radius R_w, m.
+
+    Returns
+    -------
+    case : int
+        `CASE_NONE`, `CASE_POINTS` or `CASE_SEGMENT`.
+    x1, z1, x2, z2 : float
+        Chord end points P1 (rear) and P2 (front) relative to the wheel centre (0 when no contact).
+    """
+    r2 = r * r
+    inv_dx = 1.0 / dx
+    ic = int(xc * inv_dx)
+    h = zc - zmax[ic]
+    if h >= r:
+        # The circle's lowest point is above every vertex of the shadow, and a segment never
+        # rises above its higher end: no contact is possible.
+        return CASE_NONE, 0.0, 0.0, 0.0, 0.0
+    # Beyond |x - xc| = reach the lower arc is above the highest vertex of the shadow, so no
+    # vertex out there can be inside; scanning only [xc - reach, xc + reach] is exact.
+    reach = math.sqrt(r2 - h * h) if h > 0.0 else r
+    i_lo = int(math.ceil((xc - reach) * inv_dx))
+    i_hi = int((xc + reach) * inv_dx)
+    if i_lo < 1:
+        i_lo = 1
+    if i_hi > n - 2:
+        i_hi = n - 2
+
+    first = -1
+    for i in range(i_lo, i_hi + 1):
+        ex = i * dx - xc
+        ez = road_z[i] - zc
+        if ez >= 0.0 or ex * ex + ez * ez < r2:
+            first = i
+            break
+    if first >= 0:
+        last = first
+        for i in range(i_hi, first, -1):
+            ex = i * dx - xc
+            ez = road_z[i] - zc
+            if ez >= 0.0 or ex * ex + ez * ez < r2:
+                last = i
+                break
+        # P1: the segment entering the first inside vertex, lower root.
+        ax = (first - 1) * dx - xc
+        az = road_z[first - 1] - zc
+        dzs = road_z[first] - road_z[first - 1]
+        u1, _ = _segment_roots(ax, az, dzs, dx, r2)
+        x1 = ax + u1 * dx
+        z1 = az + u1 * dzs
+        # P2: the segment leaving the last inside vertex, upper root.
+        bx = last * dx - xc
+        bz = road_z[last] - zc
+        dzs = road_z[last + 1] - road_z[last]
+        _, u2 = _segment_roots(bx, bz, dzs, dx, r2)
+        x2 = bx + u2 * dx
+        z2 = bz + u2 * dzs
+        return CASE_POINTS, x1, z1, x2, z2
+
+    # No vertex inside: the segment under the centre may still cut the circle (frequent at
+    # coarse spacing, where the patch is shorter than one segment).
+    ax = ic * dx - xc
+    az = road_z[ic] - zc
+    dzs = road_z[ic + 1] - road_z[ic]
+    u1, u2 = _segment_roots(ax, az, dzs, dx, r2)
+    if u1 > 0.0 and u2 < 1.0 and u2 > u1:
+        return (
+            CASE_SEGMENT,
+            ax + u1 * dx,
+            az + u1 * dzs,
+            ax + u2 * dx,
+            az + u2 * dzs,
+        )
+    return CASE_NONE, 0.0, 0.0, 0.0, 0.0
+
+
+@njit(nogil=True, cache=True, inline="always")
+def footprint_force(road_z, n, dx, zmax, xc, zc, r, k_radial, c_tire, speed_ms, zu_dot):
+    """Vertical force of the adaptive foot-print tire (MODEL.md section 3; (2.6), (2.11)-(2.16)).
+
+    ``road_z``, ``n``, ``dx``, ``zmax`` as in `footprint_contact`.
+
+    Returns
+    -------
+    force : float
+        Vertical tire force F_t >= 0, N.
+    alpha : float
+        Contact half-angle, rad (0 in wheel hop); the patch length is ``2 r sin(alpha)``.
+    """
+    case, x1, z1, x2, z2 = footprint_contact(road_z, n, dx, zmax, xc, zc, r)
+    if case == CASE_NONE:
+        return 0.0, 0.0
+    cx = x2 - x1
+    cz = z2 - z1
+    chord = math.sqrt(cx * cx + cz * cz)
+    if chord <= 0.0:
+        return 0.0, 0.0
+    sin_a = 0.5 * chord / r
+    if sin_a > 1.0:
+        sin_a = 1.0
+    cos_a = math.sqrt(1.0 - sin_a * sin_a)
+    alpha = math.asin(sin_a)
+    cos_g = cx / chord
+    sin_g = cz / chord
+    # Damping acts on the normal relative velocity at the patch mid-point (2.13).
+    fn = 2.0 * k_radial * r * (sin_a - alpha * cos_a) - c_tire * (
+        zu_dot * cos_g - speed_ms * sin_g
+    )
+    if fn <= 0.0:
+        return 0.0, alpha
+    return fn * cos_g, alpha
+
+
+@njit(nogil=True, cache=True, inline="always")
+def point_force(road_z, dx, xc, zc, r, k_tire, c_tire, speed_ms, zu_dot):
+    """Vertical force of the point-contact tire (MODEL.md section 3, comparison model; 2.2.1).
+
+    ``road_z`` is a `data_pointer`; the caller keeps ``xc`` inside the road.
+    """
+    inv_dx = 1.0 / dx
+    k = int(xc * inv_dx)
+    frac = xc * inv_dx - k
+    z0 = road_z[k]
+    slope = (road_z[k + 1] - z0) * inv_dx
+    z_road = z0 + frac * (road_z[k + 1] - z0)
+    f = k_tire * (z_road - (zc - r)) + c_tire * (speed_ms * slope - zu_dot)
+    if f <= 0.0:
+        return 0.0
+    return f
+
+
+@njit(nogil=True, cache=True)
+def _contact_of_arrays(road_z, dx, zmax, xc, zc, r):
+    return footprint_contact(
+        data_pointer(road_z), road_z.shape[0], dx, data_pointer(zmax), xc, zc, r
+    )
+
+
+def footprint_geometry(
+    road_z: np.ndarray, spacing_m: float, center_x_m: float, center_z_m: float, radius_m: float
+) -> dict[str, float]:
+    """Contact chord of a wheel at rest on a road polyline, for inspection and tests.
+
+    Parameters
+    ----------
+    road_z : array_like
+        Road elevations, m, at ``x = i * spacing_m``.
+    spacing_m : float
+        Road spacing, m.
+    center_x_m, center_z_m : float
+        Wheel centre, m.
+    radius_m : float
+        Wheel free radius, m.
+
+    Returns
+    -------
+    dict
+        ``case`` (0 none, 1 vertices inside, 2 segment under the centre), the chord end points
+        ``x1_m, z1_m, x2_m, z2_m`` (absolute), ``alpha_rad`` (half-angle), ``gamma_rad``
+        (inclination) and ``patch_length_m``.
+    """
+    z = np.ascontiguousarray(road_z, dtype=np.float64)
+    if z.ndim != 1 or z.size < 3 or not np.all(np.isfinite(z)):
+        raise InputError("road_z must be a 1-D array of at least 3 finite elevations.")
+    if not spacing_m > 0 or not radius_m > 0:
+        raise InputError("spacing_m and radius_m must be positive.")
+    if not (radius_m <= center_x_m <= (z.size - 1) * spacing_m - radius_m):
+        raise InputError("the wheel's shadow must lie inside the road; move center_x_m.")
+    zmax = shadow_max(z, radius_m, spacing_m)
+    case, x1, z1, x2, z2 = _contact_of_arrays(z, spacing_m, zmax, center_x_m, center_z_m, radius_m)
+    if case == CASE_NONE:
+        return {"case": 0, "x1_m": np.nan, "z1_m": np.nan, "x2_m": np.nan, "z2_m": np.nan,
+                "alpha_rad": 0.0, "gamma_rad": 0.0, "patch_length_m": 0.0}
+    chord = math.hypot(x2 - x1, z2 - z1)
+    alpha = math.asin(min(1.0, 0.5 * chord / radius_m))
+    return {
+        "case": int(case),
+        "x1_m": center_x_m + x1,
+        "z1_m": center_z_m + z1,
+        "x2_m": center_x_m + x2,
+        "z2_m": center_z_m + z2,
+        "alpha_rad": alpha,
+        "gamma_rad": math.atan2(z2 - z1, x2 - x1),
+        "patch_length_m": 2.0 * radius_m * math.sin(alpha),
+    }

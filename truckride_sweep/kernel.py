@@ -1,0 +1,324 @@
+"""The time-stepping kernel: contact search, tire forces, self-excitations and fixed-step RK4.
+
+Everything here is numba-jitted, takes only arrays and scalars and never validates; the public
+entry point is `truckride_sweep.simulate.simulate`, which validates, converts units and prepares
+the road.
+
+Layout of the packed parameter vectors (built by `truckride_sweep.simulate`):
+
+``veh`` (`VEH_*` indices): M, I_y, m_uf, m_ur, k_sf, k_sr, c_sf, c_sr, k_tf, k_tr, c_tf, c_tr,
+l_f, l_r, R_w, delta_s_f, delta_s_r, K_r_f, K_r_r, P_f, P_r.
+
+``exc`` (`EXC_*` indices): (m e)_f, (m e)_r in kg m; unbalance phases phi_f, phi_r in rad;
+run-out amplitudes dr_max_f, dr_max_r in m; run-out phases phi_rf, phi_rr in rad.
+
+Recorded channels are the columns `CH_*` of the returned array.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from truckride_sweep.contact import data_pointer, footprint_force, point_force
+
+(
+    VEH_M, VEH_IY, VEH_MUF, VEH_MUR, VEH_KSF, VEH_KSR, VEH_CSF, VEH_CSR, VEH_KTF, VEH_KTR,
+    VEH_CTF, VEH_CTR, VEH_LF, VEH_LR, VEH_RW, VEH_DSF, VEH_DSR, VEH_KRF, VEH_KRR, VEH_PF,
+    VEH_PR,
+) = range(21)
+N_VEH = 21
+
+(EXC_MEF, EXC_MER, EXC_PHIF, EXC_PHIR, EXC_DRF, EXC_DRR, EXC_PHIRF, EXC_PHIRR) = range(8)
+N_EXC = 8
+
+(
+    CH_T, CH_FF, CH_FR, CH_ZDD, CH_THDD, CH_ZUFDD, CH_ZURDD, CH_ALPHA_F, CH_ALPHA_R,
+    CH_Z, CH_TH, CH_ZUF, CH_ZUR, CH_ZD, CH_THD, CH_ZUFD, CH_ZURD,
+) = range(17)
+N_CH = 17
+
+TIRE_FOOTPRINT = 0
+TIRE_POINT = 1
+
+STATUS_OK = 0
+STATUS_NONFINITE = 1
+
+#: Steps between exact re-evaluations of the wheel-angle rotation (bounds round-off drift).
+_RESYNC_STEPS = 4096
+
+
+@njit(nogil=True, cache=True, inline="always")
+def runout(cos_wt, sin_wt, dr_max, r, cos2p, sin2p):
+    """Radial run-out dr(t) of the elliptical wheel (MODEL.md section 4; (2.32)-(2.39)).
+
+    With psi = omega t + phi + pi/2, a = R + dr_max, b = R:
+    dr = a b / sqrt(b^2 cos^2 psi + a^2 sin^2 psi) - b. The double-angle form needs only
+    cos/sin of omega t (carried by the caller) and cos/sin of 2 phi (``cos2p``, ``sin2p``).
+    """
+    if dr_max == 0.0:
+        return 0.0
+    a = r + dr_max
+    # cos(2 psi) = -cos(2 omega t + 2 phi)
+    cos2wt = cos_wt * cos_wt - sin_wt * sin_wt
+    sin2wt = 2.0 * sin_wt * cos_wt
+    cos2psi = -(cos2wt * cos2p - sin2wt * sin2p)
+    cos_sq = 0.5 * (1.0 + cos2psi)
+    sin_sq = 0.5 * (1.0 - cos2psi)
+    return a * r / math.sqrt(r * r * cos_sq + a * a * sin_sq) - r
+
+
+@njit(nogil=True, cache=True, inline="always")
+def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, zmax, speed_ms, x_r,
+                u_f, u_r, dr_f, dr_r, tire_model):
+    """Accelerations of the four DOF (MODEL.md section 2; (2.25), (2.26), (2.28), (2.31)).
+
+    Parameters
+    ----------
+    z, th, zuf, zur, zd, thd, zufd, zurd : float
+        State [z, theta, z_uf, z_ur, z', theta', z_uf', z_ur'], from static equilibrium.
+    veh, road_z, zmax : CPointer(float64)
+        `data_pointer` of the packed vehicle, the road and its `shadow_max`.
+    n : int
+        Number of road samples.
+    x_r : float
+        Rear wheel-centre position along the road at this instant, m.
+    u_f, u_r : float
+        Unbalance forces on the unsprung masses, N.
+    dr_f, dr_r : float
+        Radial run-out of each wheel, m.
+
+    Returns
+    -------
+    tuple
+        (z'', theta'', z_uf'', z_ur'', F_tf, F_tr, alpha_f, alpha_r).
+    """
+    lf = veh[VEH_LF]
+    lr = veh[VEH_LR]
+    r = veh[VEH_RW]
+    x_f = x_r + lf + lr
+    # Wheel-centre heights over the road datum: the out-of-round tire reaches dr further down.
+    zc_f = r - veh[VEH_DSF] + zuf - dr_f
+    zc_r = r - veh[VEH_DSR] + zur - dr_r
+    if tire_model == TIRE_FOOTPRINT:
+        ftf, alpha_f = footprint_force(
+            road_z, n, dx, zmax, x_f, zc_f, r, veh[VEH_KRF], veh[VEH_CTF], speed_ms, zufd
+        )
+        ftr, alpha_r = footprint_force(
+            road_z, n, dx, zmax, x_r, zc_r, r, veh[VEH_KRR], veh[VEH_CTR], speed_ms, zurd
+        )
+    else:
+        ftf = point_force(road_z, dx, x_f, zc_f, r, veh[VEH_KTF], veh[VEH_CTF], speed_ms, zufd)
+        ftr = point_force(road_z, dx, x_r, zc_r, r, veh[VEH_KTR], veh[VEH_CTR], speed_ms, zurd)
+        alpha_f = 0.0
+        alpha_r = 0.0
+    fsf = veh[VEH_KSF] * (zuf - z - lf * th) + veh[VEH_CSF] * (zufd - zd - lf * thd)
+    fsr = veh[VEH_KSR] * (zur - z + lr * th) + veh[VEH_CSR] * (zurd - zd + lr * thd)
+    zdd = (fsf + fsr) / veh[VEH_M]
+    thdd = (lf * fsf - lr * fsr) / veh[VEH_IY]
+    zufdd = (-fsf + (ftf - veh[VEH_PF]) + u_f) / veh[VEH_MUF]
+    zurdd = (-fsr + (ftr - veh[VEH_PR]) + u_r) / veh[VEH_MUR]
+    return zdd, thdd, zufdd, zurdd, ftf, ftr, alpha_f, alpha_r
+
+
+@njit(nogil=True, cache=True)
+def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_every, tire_model,
+              y_init):
+    """Fixed-step classical RK4 of the truck on its tires (MODEL.md sections 2-6).
+
+    Implements the equations of motion (2.25), (2.26), (2.28), (2.31), the adaptive foot-print
+    tire (2.1)-(2.24) or the point-contact tire (2.2.1), the unbalance force (2.29)-(2.31) and the
+    elliptical run-out (2.32)-(2.39), integrated with classical RK4 (MODEL.md section 6).
+
+    The state lives in scalars, not arrays, so that it stays in registers. The wheel angle omega t
+    enters only through its cosine and sine, which are advanced by exact half-step rotations
+    (re-evaluated every `_RESYNC_STEPS` steps), so the time loop calls no trigonometric function;
+    stages 2 and 3 share the mid-step excitations, and the end-of-step excitations are reused as
+    the next step's start.
+
+    Parameters
+    ----------
+    road_z : ndarray
+        Prepared road elevations (tapered, starting at 0) at ``x = i * dx``.
+    dx : float
+        Road spacing, m.
+    zmax : ndarray
+        `truckride_sweep.contact.shadow_max` of ``road_z``.
+    veh, exc : ndarray
+        Packed vehicle and excitation parameters (module docstring).
+    speed_ms : float
+        Forward speed V, m/s.
+    x0 : float
+        Rear wheel-centre position at t = 0, m.
+    dt : float
+        Time step, s.
+    n_steps : int
+        Number of RK4 steps.
+    record_every : int
+        Record every this many steps (at steps 0, k, 2k, ... <= n_steps).
+    tire_model : int
+        `TIRE_FOOTPRINT` or `TIRE_POINT`.
+    y_init : ndarray
+        Initial state (8,), relative to static equilibrium.
+
+    Returns
+    -------
+    rec : ndarray
+        (n_records, `N_CH`) recorded channels.
+    status : int
+        `STATUS_OK`, or `STATUS_NONFINITE` when the state stopped being finite.
+    step : int
+        Number of steps completed.
+    """
+    n_rec = n_steps // record_every + 1
+    rec = np.full((n_rec, N_CH), np.nan)
+    vp = data_pointer(veh)
+    zp = data_pointer(road_z)
+    zmp = data_pointer(zmax)
+    n = road_z.shape[0]
+    z = y_init[0]
+    th = y_init[1]
+    zuf = y_init[2]
+    zur = y_init[3]
+    zd = y_init[4]
+    thd = y_init[5]
+    zufd = y_init[6]
+    zurd = y_init[7]
+
+    r = veh[VEH_RW]
+    omega = speed_ms / r
+    me_f_w2 = exc[EXC_MEF] * omega * omega
+    me_r_w2 = exc[EXC_MER] * omega * omega
+    cpf = math.cos(exc[EXC_PHIF])
+    spf = math.sin(exc[EXC_PHIF])
+    cpr = math.cos(exc[EXC_PHIR])
+    spr = math.sin(exc[EXC_PHIR])
+    drf_max = exc[EXC_DRF]
+    drr_max = exc[EXC_DRR]
+    c2pf = math.cos(2.0 * exc[EXC_PHIRF])
+    s2pf = math.sin(2.0 * exc[EXC_PHIRF])
+    c2pr = math.cos(2.0 * exc[EXC_PHIRR])
+    s2pr = math.sin(2.0 * exc[EXC_PHIRR])
+    # Exact rotation of (cos, sin)(omega t) by half a step.
+    ch = math.cos(0.5 * omega * dt)
+    sh = math.sin(0.5 * omega * dt)
+    half = 0.5 * dt
+    sixth = dt / 6.0
+
+    status = STATUS_OK
+    step = 0
+    i_rec = 0
+    to_record = 0
+    to_resync = 0
+    cw = 1.0
+    sw = 0.0
+    uf = 0.0
+    ur = 0.0
+    drf = 0.0
+    drr = 0.0
+    while True:
+        t = step * dt
+        x_r = x0 + speed_ms * t
+        if to_resync == 0:
+            to_resync = _RESYNC_STEPS
+            cw = math.cos(omega * t)
+            sw = math.sin(omega * t)
+            # sin(omega t - phi) = sin(wt) cos(phi) - cos(wt) sin(phi)
+            uf = me_f_w2 * (sw * cpf - cw * spf)
+            ur = me_r_w2 * (sw * cpr - cw * spr)
+            drf = runout(cw, sw, drf_max, r, c2pf, s2pf)
+            drr = runout(cw, sw, drr_max, r, c2pr, s2pr)
+        to_resync -= 1
+        a0, a1, a2, a3, ftf, ftr, alf, alr = derivatives(
+            z, th, zuf, zur, zd, thd, zufd, zurd,
+            vp, zp, n, dx, zmp, speed_ms, x_r, uf, ur, drf, drr, tire_model,
+        )
+        if to_record == 0:
+            to_record = record_every
+            rec[i_rec, CH_T] = t
+            rec[i_rec, CH_FF] = ftf
+            rec[i_rec, CH_FR] = ftr
+            rec[i_rec, CH_ZDD] = a0
+            rec[i_rec, CH_THDD] = a1
+            rec[i_rec, CH_ZUFDD] = a2
+            rec[i_rec, CH_ZURDD] = a3
+            rec[i_rec, CH_ALPHA_F] = alf
+            rec[i_rec, CH_ALPHA_R] = alr
+            rec[i_rec, CH_Z] = z
+            rec[i_rec, CH_TH] = th
+            rec[i_rec, CH_ZUF] = zuf
+            rec[i_rec, CH_ZUR] = zur
+            rec[i_rec, CH_ZD] = zd
+            rec[i_rec, CH_THD] = thd
+            rec[i_rec, CH_ZUFD] = zufd
+            rec[i_rec, CH_ZURD] = zurd
+            i_rec += 1
+            if not (math.isfinite(z + th + zuf + zur + zd + thd + zufd + zurd)):
+                status = STATUS_NONFINITE
+                break
+        to_record -= 1
+        if step == n_steps:
+            break
+
+        # Mid-step excitations, shared by stages 2 and 3.
+        cw_m = cw * ch - sw * sh
+        sw_m = sw * ch + cw * sh
+        x_m = x_r + speed_ms * half
+        uf_m = me_f_w2 * (sw_m * cpf - cw_m * spf)
+        ur_m = me_r_w2 * (sw_m * cpr - cw_m * spr)
+        drf_m = runout(cw_m, sw_m, drf_max, r, c2pf, s2pf)
+        drr_m = runout(cw_m, sw_m, drr_max, r, c2pr, s2pr)
+
+        # Stage 2 at y + dt/2 k1 (k1 = (velocities, a0..a3)).
+        v0 = zd + half * a0
+        v1 = thd + half * a1
+        v2 = zufd + half * a2
+        v3 = zurd + half * a3
+        b0, b1, b2, b3, _, _, _, _ = derivatives(
+            z + half * zd, th + half * thd, zuf + half * zufd, zur + half * zurd,
+            v0, v1, v2, v3,
+            vp, zp, n, dx, zmp, speed_ms, x_m, uf_m, ur_m, drf_m, drr_m, tire_model,
+        )
+        # Stage 3 at y + dt/2 k2 (k2 = (v0..v3, b0..b3)).
+        w0 = zd + half * b0
+        w1 = thd + half * b1
+        w2 = zufd + half * b2
+        w3 = zurd + half * b3
+        c0, c1, c2, c3, _, _, _, _ = derivatives(
+            z + half * v0, th + half * v1, zuf + half * v2, zur + half * v3,
+            w0, w1, w2, w3,
+            vp, zp, n, dx, zmp, speed_ms, x_m, uf_m, ur_m, drf_m, drr_m, tire_model,
+        )
+
+        # End-of-step excitations; they are also the next step's start values.
+        cw = cw_m * ch - sw_m * sh
+        sw = sw_m * ch + cw_m * sh
+        x_e = x0 + speed_ms * (step + 1) * dt
+        uf = me_f_w2 * (sw * cpf - cw * spf)
+        ur = me_r_w2 * (sw * cpr - cw * spr)
+        drf = runout(cw, sw, drf_max, r, c2pf, s2pf)
+        drr = runout(cw, sw, drr_max, r, c2pr, s2pr)
+
+        # Stage 4 at y + dt k3 (k3 = (w0..w3, c0..c3)).
+        e0 = zd + dt * c0
+        e1 = thd + dt * c1
+        e2 = zufd + dt * c2
+        e3 = zurd + dt * c3
+        d0, d1, d2, d3, _, _, _, _ = derivatives(
+            z + dt * w0, th + dt * w1, zuf + dt * w2, zur + dt * w3,
+            e0, e1, e2, e3,
+            vp, zp, n, dx, zmp, speed_ms, x_e, uf, ur, drf, drr, tire_model,
+        )
+
+        z += sixth * (zd + 2.0 * (v0 + w0) + e0)
+        th += sixth * (thd + 2.0 * (v1 + w1) + e1)
+        zuf += sixth * (zufd + 2.0 * (v2 + w2) + e2)
+        zur += sixth * (zurd + 2.0 * (v3 + w3) + e3)
+        zd += sixth * (a0 + 2.0 * (b0 + c0) + d0)
+        thd += sixth * (a1 + 2.0 * (b1 + c1) + d1)
+        zufd += sixth * (a2 + 2.0 * (b2 + c2) + d2)
+        zurd += sixth * (a3 + 2.0 * (b3 + c3) + d3)
+        step += 1
+    return rec, status, step
