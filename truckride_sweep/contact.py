@@ -166,18 +166,73 @@ def footprint_contact(road_z, n, dx, zmax, xc, zc, r):
     return CASE_NONE, 0.0, 0.0, 0.0, 0.0
 
 
+#: Coefficients of g(s)/s^3 = (sin a - a cos a)/s^3 as a polynomial in u = s^2, s = sin a, for
+#: u <= `_SHAPE_U_MAX`: a degree-14 Chebyshev fit on [0, 0.36] to the exact Taylor series
+#: (1/3 + 2/15 u + 8/105 u^2 + ...), converted to powers of u. Maximum relative error 4e-15
+#: (tests/test_contact_shape.py regenerates and checks it). It replaces asin and one sqrt in
+#: every force evaluation.
+_SHAPE_COEFFS = (
+    0.33333333333333437,
+    0.13333333333303923,
+    0.07619047622058281,
+    0.050793648650678216,
+    0.036940928833203025,
+    0.028413667282327436,
+    0.02277144924303079,
+    0.018297499553517654,
+    0.01898499437990837,
+    -0.0037258014034706145,
+    0.0768479971158244,
+    -0.160320077253665,
+    0.30742554658924787,
+    -0.30946723617387395,
+    0.17092526540250647,
+)
+#: Largest u = sin^2(alpha) of the polynomial (alpha <= 36.9 deg, patch <= 0.6 m at R = 0.5 m);
+#: beyond it the exact expression is used.
+_SHAPE_U_MAX = 0.36
+
+
 @njit(nogil=True, cache=True, inline="always")
-def footprint_force(road_z, n, dx, zmax, xc, zc, r, k_radial, c_tire, speed_ms, zu_dot):
+def footprint_shape(sin_a):
+    """sin(alpha) - alpha cos(alpha) as a function of s = sin(alpha), 0 <= s <= 1 (2.6)."""
+    u = sin_a * sin_a
+    if u <= _SHAPE_U_MAX:
+        c = _SHAPE_COEFFS
+        p = c[14]
+        p = p * u + c[13]
+        p = p * u + c[12]
+        p = p * u + c[11]
+        p = p * u + c[10]
+        p = p * u + c[9]
+        p = p * u + c[8]
+        p = p * u + c[7]
+        p = p * u + c[6]
+        p = p * u + c[5]
+        p = p * u + c[4]
+        p = p * u + c[3]
+        p = p * u + c[2]
+        p = p * u + c[1]
+        p = p * u + c[0]
+        return sin_a * u * p
+    return sin_a - math.asin(sin_a) * math.sqrt(1.0 - u)
+
+
+@njit(nogil=True, cache=True, inline="always")
+def footprint_force(road_z, n, dx, zmax, xc, zc, r, inv_2r, two_kr_r, c_tire, speed_ms, zu_dot):
     """Vertical force of the adaptive foot-print tire (MODEL.md section 3; (2.6), (2.11)-(2.16)).
 
-    ``road_z``, ``n``, ``dx``, ``zmax`` as in `footprint_contact`.
+    ``road_z``, ``n``, ``dx``, ``zmax``, ``xc``, ``zc``, ``r`` as in `footprint_contact`;
+    ``inv_2r`` = 1 / (2 r) and ``two_kr_r`` = 2 K_r r. The chord P1P2 has half-angle alpha,
+    sin(alpha) = |P1P2| / (2 r), and inclination gamma; the net force is normal to it:
+    F_n = 2 K_r r (sin a - a cos a) - c_t (z_u' cos g - V sin g), F_t = max(F_n, 0) cos g.
 
     Returns
     -------
     force : float
         Vertical tire force F_t >= 0, N.
-    alpha : float
-        Contact half-angle, rad (0 in wheel hop); the patch length is ``2 r sin(alpha)``.
+    sin_alpha : float
+        sin of the contact half-angle (0 in wheel hop); the patch length is ``2 r sin_alpha``.
     """
     case, x1, z1, x2, z2 = footprint_contact(road_z, n, dx, zmax, xc, zc, r)
     if case == CASE_NONE:
@@ -187,20 +242,17 @@ def footprint_force(road_z, n, dx, zmax, xc, zc, r, k_radial, c_tire, speed_ms, 
     chord = math.sqrt(cx * cx + cz * cz)
     if chord <= 0.0:
         return 0.0, 0.0
-    sin_a = 0.5 * chord / r
+    sin_a = chord * inv_2r
     if sin_a > 1.0:
         sin_a = 1.0
-    cos_a = math.sqrt(1.0 - sin_a * sin_a)
-    alpha = math.asin(sin_a)
-    cos_g = cx / chord
-    sin_g = cz / chord
+    inv_chord = 1.0 / chord
+    cos_g = cx * inv_chord
+    sin_g = cz * inv_chord
     # Damping acts on the normal relative velocity at the patch mid-point (2.13).
-    fn = 2.0 * k_radial * r * (sin_a - alpha * cos_a) - c_tire * (
-        zu_dot * cos_g - speed_ms * sin_g
-    )
+    fn = two_kr_r * footprint_shape(sin_a) - c_tire * (zu_dot * cos_g - speed_ms * sin_g)
     if fn <= 0.0:
-        return 0.0, alpha
-    return fn * cos_g, alpha
+        return 0.0, sin_a
+    return fn * cos_g, sin_a
 
 
 @njit(nogil=True, cache=True, inline="always")

@@ -7,7 +7,9 @@ the road.
 Layout of the packed parameter vectors (built by `truckride_sweep.simulate`):
 
 ``veh`` (`VEH_*` indices): M, I_y, m_uf, m_ur, k_sf, k_sr, c_sf, c_sr, k_tf, k_tr, c_tf, c_tr,
-l_f, l_r, R_w, delta_s_f, delta_s_r, K_r_f, K_r_r, P_f, P_r.
+l_f, l_r, R_w, delta_s_f, delta_s_r, K_r_f, K_r_r, P_f, P_r, then the reciprocals 1/M, 1/I_y,
+1/m_uf, 1/m_ur, 1/(2 R_w) and the foot-print prefactors 2 K_r R_w of each axle (multiplying by a
+stored reciprocal is cheaper than dividing in the time loop).
 
 ``exc`` (`EXC_*` indices): (m e)_f, (m e)_r in kg m; unbalance phases phi_f, phi_r in rad;
 run-out amplitudes dr_max_f, dr_max_r in m; run-out phases phi_rf, phi_rr in rad.
@@ -27,15 +29,16 @@ from truckride_sweep.contact import data_pointer, footprint_force, point_force
 (
     VEH_M, VEH_IY, VEH_MUF, VEH_MUR, VEH_KSF, VEH_KSR, VEH_CSF, VEH_CSR, VEH_KTF, VEH_KTR,
     VEH_CTF, VEH_CTR, VEH_LF, VEH_LR, VEH_RW, VEH_DSF, VEH_DSR, VEH_KRF, VEH_KRR, VEH_PF,
-    VEH_PR,
-) = range(21)
-N_VEH = 21
+    VEH_PR, VEH_INV_M, VEH_INV_IY, VEH_INV_MUF, VEH_INV_MUR, VEH_INV_2R, VEH_2KRR_F,
+    VEH_2KRR_R,
+) = range(28)
+N_VEH = 28
 
 (EXC_MEF, EXC_MER, EXC_PHIF, EXC_PHIR, EXC_DRF, EXC_DRR, EXC_PHIRF, EXC_PHIRR) = range(8)
 N_EXC = 8
 
 (
-    CH_T, CH_FF, CH_FR, CH_ZDD, CH_THDD, CH_ZUFDD, CH_ZURDD, CH_ALPHA_F, CH_ALPHA_R,
+    CH_T, CH_FF, CH_FR, CH_ZDD, CH_THDD, CH_ZUFDD, CH_ZURDD, CH_SIN_ALPHA_F, CH_SIN_ALPHA_R,
     CH_Z, CH_TH, CH_ZUF, CH_ZUR, CH_ZD, CH_THD, CH_ZUFD, CH_ZURD,
 ) = range(17)
 N_CH = 17
@@ -93,7 +96,8 @@ def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, zmax, 
     Returns
     -------
     tuple
-        (z'', theta'', z_uf'', z_ur'', F_tf, F_tr, alpha_f, alpha_r).
+        (z'', theta'', z_uf'', z_ur'', F_tf, F_tr, sin(alpha_f), sin(alpha_r)), with alpha the
+        contact half-angles (0 for the point tire).
     """
     lf = veh[VEH_LF]
     lr = veh[VEH_LR]
@@ -103,24 +107,26 @@ def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, zmax, 
     zc_f = r - veh[VEH_DSF] + zuf - dr_f
     zc_r = r - veh[VEH_DSR] + zur - dr_r
     if tire_model == TIRE_FOOTPRINT:
-        ftf, alpha_f = footprint_force(
-            road_z, n, dx, zmax, x_f, zc_f, r, veh[VEH_KRF], veh[VEH_CTF], speed_ms, zufd
+        ftf, sin_a_f = footprint_force(
+            road_z, n, dx, zmax, x_f, zc_f, r, veh[VEH_INV_2R], veh[VEH_2KRR_F], veh[VEH_CTF],
+            speed_ms, zufd,
         )
-        ftr, alpha_r = footprint_force(
-            road_z, n, dx, zmax, x_r, zc_r, r, veh[VEH_KRR], veh[VEH_CTR], speed_ms, zurd
+        ftr, sin_a_r = footprint_force(
+            road_z, n, dx, zmax, x_r, zc_r, r, veh[VEH_INV_2R], veh[VEH_2KRR_R], veh[VEH_CTR],
+            speed_ms, zurd,
         )
     else:
         ftf = point_force(road_z, dx, x_f, zc_f, r, veh[VEH_KTF], veh[VEH_CTF], speed_ms, zufd)
         ftr = point_force(road_z, dx, x_r, zc_r, r, veh[VEH_KTR], veh[VEH_CTR], speed_ms, zurd)
-        alpha_f = 0.0
-        alpha_r = 0.0
+        sin_a_f = 0.0
+        sin_a_r = 0.0
     fsf = veh[VEH_KSF] * (zuf - z - lf * th) + veh[VEH_CSF] * (zufd - zd - lf * thd)
     fsr = veh[VEH_KSR] * (zur - z + lr * th) + veh[VEH_CSR] * (zurd - zd + lr * thd)
-    zdd = (fsf + fsr) / veh[VEH_M]
-    thdd = (lf * fsf - lr * fsr) / veh[VEH_IY]
-    zufdd = (-fsf + (ftf - veh[VEH_PF]) + u_f) / veh[VEH_MUF]
-    zurdd = (-fsr + (ftr - veh[VEH_PR]) + u_r) / veh[VEH_MUR]
-    return zdd, thdd, zufdd, zurdd, ftf, ftr, alpha_f, alpha_r
+    zdd = (fsf + fsr) * veh[VEH_INV_M]
+    thdd = (lf * fsf - lr * fsr) * veh[VEH_INV_IY]
+    zufdd = (-fsf + (ftf - veh[VEH_PF]) + u_f) * veh[VEH_INV_MUF]
+    zurdd = (-fsr + (ftr - veh[VEH_PR]) + u_r) * veh[VEH_INV_MUR]
+    return zdd, thdd, zufdd, zurdd, ftf, ftr, sin_a_f, sin_a_r
 
 
 @njit(nogil=True, cache=True)
@@ -244,8 +250,8 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
             rec[i_rec, CH_THDD] = a1
             rec[i_rec, CH_ZUFDD] = a2
             rec[i_rec, CH_ZURDD] = a3
-            rec[i_rec, CH_ALPHA_F] = alf
-            rec[i_rec, CH_ALPHA_R] = alr
+            rec[i_rec, CH_SIN_ALPHA_F] = alf
+            rec[i_rec, CH_SIN_ALPHA_R] = alr
             rec[i_rec, CH_Z] = z
             rec[i_rec, CH_TH] = th
             rec[i_rec, CH_ZUF] = zuf

@@ -1,0 +1,14 @@
+"""Rebuild roads/smooth, medium and rough (.parquet + .json) from their fixed seeds.
+
+Run from the repository root: ``python roads/generate_synthetic.py``. The output is bit for bit
+the same on any machine with the same numpy (tests/test_roughness.py checks this against the
+shipped files).
+"""
+
+from pathlib import Path
+
+from truckride_sweep.road import write_shipped_synthetic_roads
+
+if __name__ == "__main__":
+    for path in write_shipped_synthetic_roads(Path(__file__).resolve().parent):
+        print(path)

@@ -1,0 +1,403 @@
+"""Per-job ride and road-damage measures and spectra (MODEL.md section 7).
+
+Everything here works on channels that are already restricted to the metric window (the run-in
+excluded); `metric_window` finds that window from a time vector. The measures:
+
+- dynamic load coefficient DLC = std(F) / mean(F) per axle (thesis eq. 3.7), with the
+  population standard deviation (ddof = 0);
+- true rms (sqrt of the mean square, mean included) of sprung-mass bounce and pitch acceleration
+  at the centre of gravity (3.8)-(3.9), and ISO 2631-1 weighted rms: Wk for bounce, We for pitch
+  (3.10)-(3.16), see `truckride_sweep.iso2631`;
+- tire force mean, maximum, minimum, crest factor max/mean and road stress factor
+  mean(F^4) / mean(F)^4 (the fourth-power law: the mean pavement damage relative to that of a
+  constant load equal to the mean);
+- fraction of the window in wheel hop, F <= 0 (the tire model clips the force at 0);
+- contact-patch length mean, minimum and maximum (0 while the wheel is off the ground);
+- vibration dose value of the Wk-weighted bounce and its ISO 2631-1 Annex C comfort band;
+- optionally the same ride measures at a driver position, from its vertical acceleration
+  (see `point_acceleration`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+from scipy import signal as _sps
+
+from truckride_sweep import iso2631
+from truckride_sweep.errors import InputError
+
+__all__ = [
+    "MEASURES",
+    "MIN_SAMPLES",
+    "PSD_CHANNELS",
+    "job_measures",
+    "job_psds",
+    "measure_names",
+    "metric_window",
+    "point_acceleration",
+]
+
+#: Fewest samples a metric window may have (a shorter one gives no meaningful statistics).
+MIN_SAMPLES = 16
+
+#: Column name -> "unit: one-line description", in the order `job_measures` returns them.
+MEASURES: dict[str, str] = {
+    "dlc_f": "1: front dynamic load coefficient, std(F)/mean(F) of the tire force (population std)",
+    "dlc_r": "1: rear dynamic load coefficient, std(F)/mean(F) of the tire force (population std)",
+    "rms_bounce_ms2": "m/s^2: true rms of the sprung-mass bounce acceleration at the CG",
+    "rms_pitch_rads2": "rad/s^2: true rms of the sprung-mass pitch acceleration",
+    "rms_bounce_wk_ms2": "m/s^2: rms of the ISO 2631-1 Wk-weighted bounce acceleration",
+    "rms_pitch_we_rads2": "rad/s^2: rms of the ISO 2631-1 We-weighted pitch acceleration",
+    "force_mean_f_n": "N: mean front tire force",
+    "force_max_f_n": "N: maximum front tire force",
+    "force_min_f_n": "N: minimum front tire force (0 in wheel hop)",
+    "crest_f": "1: front tire force crest factor, max/mean",
+    "rsf_f": "1: front road stress factor, mean(F^4)/mean(F)^4 (fourth-power law)",
+    "force_mean_r_n": "N: mean rear tire force",
+    "force_max_r_n": "N: maximum rear tire force",
+    "force_min_r_n": "N: minimum rear tire force (0 in wheel hop)",
+    "crest_r": "1: rear tire force crest factor, max/mean",
+    "rsf_r": "1: rear road stress factor, mean(F^4)/mean(F)^4 (fourth-power law)",
+    "hop_fraction_f": "1: fraction of the window with the front tire off the ground (F <= 0)",
+    "hop_fraction_r": "1: fraction of the window with the rear tire off the ground (F <= 0)",
+    "patch_length_mean_f_m": "m: mean front contact-patch length (0 in wheel hop)",
+    "patch_length_min_f_m": "m: minimum front contact-patch length",
+    "patch_length_max_f_m": "m: maximum front contact-patch length",
+    "patch_length_mean_r_m": "m: mean rear contact-patch length (0 in wheel hop)",
+    "patch_length_min_r_m": "m: minimum rear contact-patch length",
+    "patch_length_max_r_m": "m: maximum rear contact-patch length",
+    "vdv_bounce_wk_ms175": "m/s^1.75: vibration dose value of the Wk-weighted bounce acceleration",
+    "comfort_band": "text: ISO 2631-1 Annex C comfort reaction to rms_bounce_wk_ms2",
+    "rms_driver_ms2": "m/s^2: true rms of the vertical acceleration at the driver position",
+    "rms_driver_wk_ms2": "m/s^2: rms of the Wk-weighted acceleration at the driver position",
+    "vdv_driver_wk_ms175": "m/s^1.75: vibration dose value of the Wk-weighted driver acceleration",
+}
+
+_DRIVER_MEASURES = ("rms_driver_ms2", "rms_driver_wk_ms2", "vdv_driver_wk_ms175")
+
+#: PSD channel -> (unit of the PSD, description), in the order `job_psds` returns them.
+PSD_CHANNELS: dict[str, tuple[str, str]] = {
+    "force_f": ("N^2/Hz", "front tire force"),
+    "force_r": ("N^2/Hz", "rear tire force"),
+    "bounce": ("(m/s^2)^2/Hz", "bounce acceleration at the CG"),
+    "bounce_wk": ("(m/s^2)^2/Hz", "Wk-weighted bounce acceleration"),
+    "pitch": ("(rad/s^2)^2/Hz", "pitch acceleration"),
+    "pitch_we": ("(rad/s^2)^2/Hz", "We-weighted pitch acceleration"),
+    "driver": ("(m/s^2)^2/Hz", "vertical acceleration at the driver position"),
+    "driver_wk": ("(m/s^2)^2/Hz", "Wk-weighted vertical acceleration at the driver position"),
+}
+
+
+def measure_names(*, driver: bool = False) -> list[str]:
+    """Column names `job_measures` returns, in order, with or without the driver channel."""
+    return [k for k in MEASURES if driver or k not in _DRIVER_MEASURES]
+
+
+def metric_window(t_s, run_in_s: float) -> slice:
+    """Slice selecting the metric window: every sample at or after `run_in_s`.
+
+    Parameters
+    ----------
+    t_s : array_like
+        Sample times in s, finite and strictly increasing.
+    run_in_s : float
+        Run-in to discard, s, >= 0. A sample whose time is within one millionth of a sample
+        interval below `run_in_s` counts as at it (so that t = k dt rounding cannot drop it).
+
+    Returns
+    -------
+    slice
+        ``slice(start, None)``; ``channel[metric_window(t, run_in)]`` is the window.
+    """
+    t = np.asarray(t_s, dtype=float)
+    if t.ndim != 1 or t.size < 2:
+        raise InputError("t_s must be a one-dimensional time vector of at least 2 samples.")
+    if not np.all(np.isfinite(t)):
+        raise InputError("t_s contains NaN or infinite times; pass the recorded time vector.")
+    dt = np.diff(t)
+    if np.any(dt <= 0.0):
+        raise InputError("t_s must be strictly increasing; pass the recorded time vector.")
+    run_in = float(run_in_s)
+    if not math.isfinite(run_in) or run_in < 0.0:
+        raise InputError(f"run_in_s={run_in_s!r} must be a finite number of seconds >= 0.")
+    tol = 1e-6 * float(np.min(dt))
+    start = int(np.searchsorted(t, run_in - tol, side="left"))
+    if t.size - start < MIN_SAMPLES:
+        raise InputError(
+            f"run_in_s={run_in:g} leaves {t.size - start} samples of a {t[-1] - t[0]:g} s record; "
+            f"shorten the run-in or simulate longer (at least {MIN_SAMPLES} samples)."
+        )
+    return slice(start, None)
+
+
+def point_acceleration(acc_bounce_ms2, acc_pitch_rads2, offset_m: float) -> np.ndarray:
+    """Vertical acceleration of a body point `offset_m` ahead of the CG (negative: behind).
+
+    With pitch positive nose-up (MODEL.md section 1) a point ahead of the CG moves as
+    z + offset_m * theta, so its acceleration is z'' + offset_m * theta'' (small angles).
+    """
+    zdd = iso2631._signal(acc_bounce_ms2, "acc_bounce_ms2")
+    thdd = iso2631._signal(acc_pitch_rads2, "acc_pitch_rads2")
+    if zdd.size != thdd.size:
+        raise InputError("acc_bounce_ms2 and acc_pitch_rads2 must have the same length.")
+    d = float(offset_m)
+    if not math.isfinite(d):
+        raise InputError(f"offset_m={offset_m!r} must be a finite distance in m.")
+    return zdd + d * thdd
+
+
+def _channels(n_expected: int | None = None, **channels) -> tuple[dict[str, np.ndarray], int]:
+    """Validate named one-dimensional finite channels of equal length (>= MIN_SAMPLES)."""
+    out: dict[str, np.ndarray] = {}
+    n = n_expected
+    for name, values in channels.items():
+        if values is None:
+            continue
+        x = np.asarray(values, dtype=float)
+        if x.ndim != 1:
+            raise InputError(f"{name} must be a one-dimensional array over the metric window.")
+        if not np.all(np.isfinite(x)):
+            raise InputError(
+                f"{name} contains NaN or infinite values; the simulation output is invalid."
+            )
+        if n is None:
+            n = x.size
+        elif x.size != n:
+            raise InputError(
+                f"{name} has {x.size} samples but the other channels have {n}; pass one window."
+            )
+        out[name] = x
+    if n is None or n < MIN_SAMPLES:
+        raise InputError(
+            f"the metric window has {n or 0} samples; pass at least {MIN_SAMPLES} "
+            "(simulate longer or shorten the run-in)."
+        )
+    return out, n
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(x * x)))
+
+
+def _force_stats(force: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
+    """DLC, mean, max, min, crest, road stress factor, hop fraction of one tire force."""
+    mean = float(np.mean(force))
+    fmax = float(np.max(force))
+    fmin = float(np.min(force))
+    hop = float(np.count_nonzero(force <= 0.0)) / force.size
+    if mean > 0.0:
+        # Normalising before the 4th power keeps the moments O(1) and exact to rounding.
+        u = force / mean
+        u2 = u * u
+        dlc = float(np.std(force, ddof=0)) / mean
+        crest = fmax / mean
+        rsf = float(np.mean(u2 * u2))
+    else:
+        dlc = crest = rsf = math.nan
+    return dlc, mean, fmax, fmin, crest, rsf, hop
+
+
+def job_measures(
+    *,
+    sample_rate_hz: float,
+    force_f_n,
+    force_r_n,
+    acc_bounce_ms2,
+    acc_pitch_rads2,
+    patch_length_f_m,
+    patch_length_r_m,
+    acc_driver_ms2=None,
+) -> dict[str, float | str]:
+    """Ride and road-damage measures of one job over its metric window.
+
+    Parameters
+    ----------
+    sample_rate_hz : float
+        Sampling rate of every channel, Hz.
+    force_f_n, force_r_n : array_like
+        Front and rear vertical tire force over the metric window, N.
+    acc_bounce_ms2 : array_like
+        Sprung-mass bounce acceleration at the CG, m/s^2.
+    acc_pitch_rads2 : array_like
+        Sprung-mass pitch acceleration, rad/s^2.
+    patch_length_f_m, patch_length_r_m : array_like
+        Front and rear contact-patch length, m.
+    acc_driver_ms2 : array_like, optional
+        Vertical acceleration at the driver position, m/s^2 (see `point_acceleration`); adds
+        rms_driver_ms2, rms_driver_wk_ms2 and vdv_driver_wk_ms175.
+
+    Returns
+    -------
+    dict
+        Keys as in `MEASURES` (order included), values Python floats, and `comfort_band` a string.
+        DLC, crest factor and road stress factor are NaN if the mean force is not positive.
+
+    Notes
+    -----
+    Only the samples given are used: pass the window (``channel[metric_window(t, run_in)]``).
+    The weighting treats the window as one period (see `truckride_sweep.iso2631.weight_signal`).
+    """
+    fs = iso2631._rate(sample_rate_hz)
+    ch, _n = _channels(
+        force_f_n=force_f_n,
+        force_r_n=force_r_n,
+        acc_bounce_ms2=acc_bounce_ms2,
+        acc_pitch_rads2=acc_pitch_rads2,
+        patch_length_f_m=patch_length_f_m,
+        patch_length_r_m=patch_length_r_m,
+        acc_driver_ms2=acc_driver_ms2,
+    )
+    bounce = ch["acc_bounce_ms2"]
+    pitch = ch["acc_pitch_rads2"]
+    bounce_wk = iso2631._weight("Wk", bounce, fs)
+    pitch_we = iso2631._weight("We", pitch, fs)
+    rms_bounce_wk = _rms(bounce_wk)
+
+    dlc_f, mean_f, max_f, min_f, crest_f, rsf_f, hop_f = _force_stats(ch["force_f_n"])
+    dlc_r, mean_r, max_r, min_r, crest_r, rsf_r, hop_r = _force_stats(ch["force_r_n"])
+    patch_f = ch["patch_length_f_m"]
+    patch_r = ch["patch_length_r_m"]
+
+    out: dict[str, float | str] = {
+        "dlc_f": dlc_f,
+        "dlc_r": dlc_r,
+        "rms_bounce_ms2": _rms(bounce),
+        "rms_pitch_rads2": _rms(pitch),
+        "rms_bounce_wk_ms2": rms_bounce_wk,
+        "rms_pitch_we_rads2": _rms(pitch_we),
+        "force_mean_f_n": mean_f,
+        "force_max_f_n": max_f,
+        "force_min_f_n": min_f,
+        "crest_f": crest_f,
+        "rsf_f": rsf_f,
+        "force_mean_r_n": mean_r,
+        "force_max_r_n": max_r,
+        "force_min_r_n": min_r,
+        "crest_r": crest_r,
+        "rsf_r": rsf_r,
+        "hop_fraction_f": hop_f,
+        "hop_fraction_r": hop_r,
+        "patch_length_mean_f_m": float(np.mean(patch_f)),
+        "patch_length_min_f_m": float(np.min(patch_f)),
+        "patch_length_max_f_m": float(np.max(patch_f)),
+        "patch_length_mean_r_m": float(np.mean(patch_r)),
+        "patch_length_min_r_m": float(np.min(patch_r)),
+        "patch_length_max_r_m": float(np.max(patch_r)),
+        "vdv_bounce_wk_ms175": iso2631._vdv(bounce_wk, fs),
+        "comfort_band": iso2631.comfort_band(rms_bounce_wk),
+    }
+    if "acc_driver_ms2" in ch:
+        driver = ch["acc_driver_ms2"]
+        driver_wk = iso2631._weight("Wk", driver, fs)
+        out["rms_driver_ms2"] = _rms(driver)
+        out["rms_driver_wk_ms2"] = _rms(driver_wk)
+        out["vdv_driver_wk_ms175"] = iso2631._vdv(driver_wk, fs)
+    return out
+
+
+def job_psds(
+    *,
+    sample_rate_hz: float,
+    force_f_n,
+    force_r_n,
+    acc_bounce_ms2,
+    acc_pitch_rads2,
+    resolution_hz: float = 0.25,
+    acc_driver_ms2=None,
+    max_frequency_hz: float | None = None,
+) -> pd.DataFrame:
+    """One-sided power spectral densities of the job's channels, as a tidy table.
+
+    Welch's method: Hann window, segments of ``round(sample_rate_hz / resolution_hz)`` samples
+    (capped at the window length, which then sets a coarser resolution), 50 % overlap, each
+    segment's mean removed, density scaling. The integral of each PSD over frequency
+    (sum(psd) * df) therefore estimates the variance of its channel: to well under 1 % for
+    broadband channels, but only in expectation for narrow-band ones (Welch weights the record's
+    ends less than its middle; on a 30 s window of a lightly damped 1.5 Hz response the two
+    differ by 1-3 %). That is the price of the Hann window's low leakage.
+
+    Parameters
+    ----------
+    sample_rate_hz : float
+        Sampling rate, Hz.
+    force_f_n, force_r_n, acc_bounce_ms2, acc_pitch_rads2 : array_like
+        Channels over the metric window (N, N, m/s^2, rad/s^2).
+    resolution_hz : float, default 0.25
+        Frequency resolution (bin spacing) requested, Hz.
+    acc_driver_ms2 : array_like, optional
+        Driver-position vertical acceleration, m/s^2; adds channels "driver" and "driver_wk".
+    max_frequency_hz : float, optional
+        Keep only bins at or below this frequency (to keep sweep tables small).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``channel`` (str, see `PSD_CHANNELS` for units), ``frequency_hz``, ``psd``;
+        channels in the order of `PSD_CHANNELS`, frequencies ascending from 0.
+    """
+    fs = iso2631._rate(sample_rate_hz)
+    ch, n = _channels(
+        force_f_n=force_f_n,
+        force_r_n=force_r_n,
+        acc_bounce_ms2=acc_bounce_ms2,
+        acc_pitch_rads2=acc_pitch_rads2,
+        acc_driver_ms2=acc_driver_ms2,
+    )
+    try:
+        res = float(resolution_hz)
+    except (TypeError, ValueError):
+        raise InputError(
+            f"resolution_hz={resolution_hz!r} is not a number; pass a resolution in Hz."
+        ) from None
+    if not math.isfinite(res) or res <= 0.0:
+        raise InputError(f"resolution_hz={resolution_hz!r} must be a positive number of Hz.")
+    nperseg = min(int(round(fs / res)), n)
+    if nperseg < MIN_SAMPLES:
+        raise InputError(
+            f"resolution_hz={res:g} is too coarse for sampling at {fs:g} Hz; "
+            f"use at most {fs / MIN_SAMPLES:g} Hz."
+        )
+    if max_frequency_hz is not None:
+        fmax = float(max_frequency_hz)
+        if not math.isfinite(fmax) or fmax <= 0.0:
+            raise InputError(
+                f"max_frequency_hz={max_frequency_hz!r} must be a positive number of Hz."
+            )
+
+    series = {
+        "force_f": ch["force_f_n"],
+        "force_r": ch["force_r_n"],
+        "bounce": ch["acc_bounce_ms2"],
+        "bounce_wk": iso2631._weight("Wk", ch["acc_bounce_ms2"], fs),
+        "pitch": ch["acc_pitch_rads2"],
+        "pitch_we": iso2631._weight("We", ch["acc_pitch_rads2"], fs),
+    }
+    if "acc_driver_ms2" in ch:
+        series["driver"] = ch["acc_driver_ms2"]
+        series["driver_wk"] = iso2631._weight("Wk", ch["acc_driver_ms2"], fs)
+
+    freq, psd = _sps.welch(
+        np.vstack(list(series.values())),
+        fs=fs,
+        window="hann",
+        nperseg=nperseg,
+        noverlap=nperseg // 2,
+        detrend="constant",
+        return_onesided=True,
+        scaling="density",
+        axis=-1,
+    )
+    if max_frequency_hz is not None:
+        keep = freq <= fmax * (1.0 + 1e-12)
+        freq, psd = freq[keep], psd[:, keep]
+    names = list(series)
+    return pd.DataFrame(
+        {
+            "channel": np.repeat(np.array(names, dtype=object), freq.size),
+            "frequency_hz": np.tile(freq, len(names)),
+            "psd": psd.reshape(-1),
+        }
+    )

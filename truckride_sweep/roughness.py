@@ -1,0 +1,666 @@
+"""Road roughness: the thesis's RI, the International Roughness Index, ISO 8608 synthesis and PSDs.
+
+Definitions used here (MODEL.md section 5):
+
+* **RI** (thesis Section 3.2.2, eq. 3.1): ``RI = sum_i |z_{i+1} - z_i| / (n dx)`` with the profile
+  sampled at ``dx = 0.3 m``. ``n`` is taken as the number of 0.3 m increments, so ``n dx`` is the
+  length of the resampled profile (the OCR of eq. 3.1 calls ``n`` "the number of equi-distant
+  measurement points"; reading it as points instead of increments changes RI by the factor
+  ``(n - 1) / n``, 0.04 % on a 747 m road). A profile on another grid is first resampled at
+  0.3 m by linear interpolation (pure decimation when 0.3 m is a multiple of its spacing).
+  RI is reported in m/km (mm/m).
+* **IRI** (ASTM E1926; Sayers, "On the calculation of International Roughness Index from
+  longitudinal road profile", TRR 1501, 1995): the golden quarter-car (k1 = 653, k2 = 63.3,
+  c = 6, mu = 0.15, all per unit sprung mass) driven at 80 km/h; the profile is smoothed by a
+  250 mm moving average when its spacing is below 0.25 m; the car starts with both masses
+  moving with the profile's mean slope over its first 11 m; the solution is the exact state
+  transition over each sample interval (slope input held constant, i.e. the profile linearly
+  interpolated); IRI is the mean of ``|z_s' - z_u'|`` (rectified suspension slope), in m/km.
+* **ISO 8608** (ISO 8608:1995, Mechanical vibration - Road surface profiles - Reporting of
+  measured data, Table 1 and Annex): displacement PSD ``Gd(n) = Gd(n0) (n / n0)^-w``,
+  ``n0 = 0.1 cycles/m``, ``w = 2``; road classes A-H have Gd(n0) limits 32e-6 * 4^k m^3 and
+  geometric means 16e-6 * 4^k m^3 (A: < 32e-6, B: 32-128e-6, C: 128-512e-6, D: 512-2048e-6, ...).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from truckride_sweep.errors import InputError
+from truckride_sweep.road import RoadProfile
+
+#: Sample spacing of the thesis's roughness index, eq. 3.1 (m).
+RI_SPACING_M = 0.3
+#: Golden-car parameters of the IRI (ASTM E1926), per unit sprung mass.
+IRI_K1 = 653.0
+IRI_K2 = 63.3
+IRI_C = 6.0
+IRI_MU = 0.15
+IRI_SPEED_KMH = 80.0
+#: Base length of the IRI's moving average (m) and of its initial slope (m).
+IRI_BASE_M = 0.25
+IRI_INIT_M = 11.0
+
+#: ISO 8608 reference wavenumber (cycles/m) and default waviness.
+ISO8608_N0_CPM = 0.1
+ISO8608_WAVINESS = 2.0
+#: ISO 8608 classes: letter -> (lower limit, geometric mean, upper limit) of Gd(n0) in m^3.
+ISO8608_CLASSES: dict[str, tuple[float, float, float]] = {
+    letter: (
+        0.0 if k == 0 else 32e-6 * 4.0 ** (k - 1),
+        16e-6 * 4.0**k,
+        math.inf if letter == "H" else 32e-6 * 4.0**k,
+    )
+    for k, letter in enumerate("ABCDEFGH")
+}
+#: Default synthesis band (cycles/m): the wavenumber range of the ISO 8608 classification.
+ISO8608_N_MIN_CPM = 0.011
+ISO8608_N_MAX_CPM = 2.83
+
+
+# --------------------------------------------------------------------------- helpers
+def _as_profile(profile_or_arrays: Any, spacing_m: float | None = None) -> RoadProfile:
+    """Accept a RoadProfile, a (distance_m, elevation_m) pair, or an elevation array + spacing."""
+    if isinstance(profile_or_arrays, RoadProfile):
+        return profile_or_arrays
+    if isinstance(profile_or_arrays, tuple) and len(profile_or_arrays) == 2:
+        distance = np.asarray(profile_or_arrays[0], dtype=np.float64)
+        elevation = np.asarray(profile_or_arrays[1], dtype=np.float64)
+        if distance.ndim != 1 or distance.shape != elevation.shape or distance.size < 2:
+            raise InputError("distance and elevation must be 1-D arrays of the same length >= 2.")
+        steps = np.diff(distance)
+        spacing = float((distance[-1] - distance[0]) / (distance.size - 1))
+        if not np.all(steps > 0) or np.max(np.abs(steps - spacing)) > 1e-6 * spacing:
+            raise InputError(
+                "distance must increase in uniform steps; load the file with load_road, which "
+                "resamples non-uniform profiles."
+            )
+        return RoadProfile("arrays", spacing, elevation, start_m=float(distance[0]))
+    if spacing_m is None:
+        raise InputError("pass a RoadProfile, a (distance_m, elevation_m) pair, or spacing_m.")
+    return RoadProfile("array", float(spacing_m), np.asarray(profile_or_arrays, dtype=np.float64))
+
+
+def resample_uniform(profile: RoadProfile, spacing_m: float) -> np.ndarray:
+    """Elevations at ``start_m + k * spacing_m`` for every k inside the profile (linear interp).
+
+    When ``spacing_m`` is an integer multiple of the profile's spacing this is plain
+    decimation, so the result is exact and bit-reproducible.
+    """
+    ratio = spacing_m / profile.spacing_m
+    step = round(ratio)
+    if step >= 1 and abs(ratio - step) <= 1e-9 * ratio:
+        return np.array(profile.elevation_m[::step])
+    n_new = int(math.floor(profile.length_m / spacing_m * (1.0 + 1e-12))) + 1
+    x_new = np.arange(n_new) * spacing_m
+    x_old = np.arange(profile.n_points) * profile.spacing_m
+    return np.interp(x_new, x_old, profile.elevation_m)
+
+
+# --------------------------------------------------------------------------- RI (eq. 3.1)
+def roughness_index_mkm(profile_or_arrays: Any, *, spacing_m: float | None = None) -> float:
+    """Thesis roughness index RI (eq. 3.1) in m/km, computed on a 0.3 m grid.
+
+    Parameters
+    ----------
+    profile_or_arrays : RoadProfile, (distance_m, elevation_m) tuple, or elevation array
+        The profile. A bare elevation array needs ``spacing_m``.
+    spacing_m : float, optional
+        Spacing of a bare elevation array.
+
+    Returns
+    -------
+    float
+        ``1000 * sum |z_{i+1} - z_i| / (n * 0.3)`` over the 0.3 m resampled profile, n being
+        the number of 0.3 m increments. The sum is exactly rounded (math.fsum), so the value
+        does not depend on the machine.
+    """
+    profile = _as_profile(profile_or_arrays, spacing_m)
+    z = resample_uniform(profile, RI_SPACING_M)
+    if z.size < 2:
+        raise InputError(
+            f"road '{profile.name}' is {profile.length_m:g} m long; the roughness index needs "
+            f"at least {RI_SPACING_M} m."
+        )
+    total = math.fsum(np.abs(np.diff(z)).tolist())
+    return 1000.0 * total / ((z.size - 1) * RI_SPACING_M)
+
+
+# --------------------------------------------------------------------------- IRI
+def golden_car_matrices() -> tuple[np.ndarray, np.ndarray]:
+    """Continuous state matrices (A, B) of the IRI golden car, states (zs, zs', zu, zu')."""
+    k1, k2, c, mu = IRI_K1, IRI_K2, IRI_C, IRI_MU
+    a = np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-k2, -c, k2, c],
+            [0.0, 0.0, 0.0, 1.0],
+            [k2 / mu, c / mu, -(k1 + k2) / mu, -c / mu],
+        ]
+    )
+    b = np.array([0.0, 0.0, 0.0, k1 / mu])
+    return a, b
+
+
+def iri_transition(spacing_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """State transition matrix and input vector of the golden car over one step ``spacing_m``."""
+    from scipy.linalg import expm
+
+    a, b = golden_car_matrices()
+    dt_s = spacing_m / (IRI_SPEED_KMH / 3.6)
+    st = expm(a * dt_s)
+    pr = np.linalg.solve(a, (st - np.eye(4)) @ b)
+    return st, pr
+
+
+def _iri_kernel_py(slopes, st, pr, z0):  # pragma: no cover - compiled below
+    z = z0.copy()
+    out = np.empty(slopes.size)
+    zz = np.empty(4)
+    for j in range(slopes.size):
+        for r in range(4):
+            zz[r] = st[r, 0] * z[0] + st[r, 1] * z[1] + st[r, 2] * z[2] + st[r, 3] * z[3]
+            zz[r] += pr[r] * slopes[j]
+        z[:] = zz
+        out[j] = abs(z[0] - z[2])
+    return out
+
+
+try:  # the kernel is tiny; numba makes a 15 000-step profile take microseconds
+    import numba
+
+    _iri_kernel = numba.njit(cache=True)(_iri_kernel_py)
+except ImportError:  # pragma: no cover
+    _iri_kernel = _iri_kernel_py
+
+
+def _iri_rectified_slopes(profile: RoadProfile) -> tuple[np.ndarray, np.ndarray, int]:
+    """Rectified slope |zs' - zu'| (m/m) after each step, each step's end (m), and k."""
+    dx = profile.spacing_m
+    z = np.asarray(profile.elevation_m, dtype=np.float64)
+    if profile.length_m < IRI_INIT_M:
+        raise InputError(
+            f"road '{profile.name}' is {profile.length_m:g} m long; the IRI needs at least "
+            f"{IRI_INIT_M:g} m (its initial slope is taken over the first 11 m)."
+        )
+    # 250 mm moving average (ASTM E1926) written in slope form: the slope of a k-point moving
+    # average is (z[j+k] - z[j]) / (k dx). k = nint(0.25 / dx), at least 1.
+    k = max(1, int(math.floor(IRI_BASE_M / dx + 0.5 + 1e-9))) if dx < IRI_BASE_M else 1
+    slopes = (z[k:] - z[:-k]) / (k * dx)
+    # Initial slope over the first 11 m of the (smoothed) profile.
+    i11 = max(1, int(round(IRI_INIT_M / dx)))
+    i11 = min(i11, z.size - k)
+    if k == 1:
+        slope0 = (z[i11] - z[0]) / (i11 * dx)
+    else:
+        slope0 = (np.mean(z[i11 : i11 + k]) - np.mean(z[:k])) / (i11 * dx)
+    z0 = np.array([slope0, 0.0, slope0, 0.0])
+    st, pr = iri_transition(dx)
+    rs = _iri_kernel(np.ascontiguousarray(slopes), st, pr, z0)
+    # As in the reference code of ASTM E1926, the average of the k samples starting at x_j is
+    # placed at x_j, so step j ends at x_{j+1}; this only matters for segment boundaries.
+    ends_m = profile.start_m + np.arange(1, slopes.size + 1) * dx
+    return rs, ends_m, k
+
+
+def iri_mkm(profile: RoadProfile) -> float:
+    """International Roughness Index of the whole profile (m/km), ASTM E1926 / Sayers (1995).
+
+    Parameters
+    ----------
+    profile : RoadProfile
+        At least 11 m long.
+
+    Returns
+    -------
+    float
+        Mean rectified suspension slope of the golden car at 80 km/h, times 1000.
+    """
+    rs, _, _ = _iri_rectified_slopes(_as_profile(profile))
+    return 1000.0 * float(np.mean(rs))
+
+
+def iri_segments_mkm(
+    profile: RoadProfile, segment_m: float = 100.0, *, include_partial: bool = False
+) -> pd.DataFrame:
+    """IRI of consecutive segments (m/km) from one continuous golden-car run over the profile.
+
+    Parameters
+    ----------
+    profile : RoadProfile
+        The road.
+    segment_m : float
+        Segment length (m), counted from the start of the profile.
+    include_partial : bool
+        Also report a last, shorter segment.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``start_m``, ``end_m``, ``iri_mkm``. A segment averages the steps whose end
+        lies in ``(start_m, end_m]``; the car is not restarted at segment boundaries.
+    """
+    profile = _as_profile(profile)
+    if not (segment_m > 0 and math.isfinite(segment_m)):
+        raise InputError(f"segment_m must be a positive length in m, not {segment_m!r}.")
+    rs, ends, k = _iri_rectified_slopes(profile)
+    rel = (ends - profile.start_m) / segment_m
+    # a tiny tolerance so that a step ending exactly on a boundary belongs to the segment before
+    index = np.ceil(rel - 1e-9).astype(np.int64) - 1
+    # the moving average uses up the last k - 1 samples; a segment short by them still counts
+    last_end_rel = rel[-1] + (k - 1) * profile.spacing_m / segment_m
+    rows = []
+    for s in range(int(index.max()) + 1):
+        mask = index == s
+        full = (s + 1) <= last_end_rel + 1e-6
+        if not mask.any() or (not full and not include_partial):
+            continue
+        start = profile.start_m + s * segment_m
+        end = start + segment_m if full else float(ends[mask][-1])
+        rows.append((start, end, 1000.0 * float(np.mean(rs[mask]))))
+    return pd.DataFrame(rows, columns=["start_m", "end_m", "iri_mkm"])
+
+
+# --------------------------------------------------------------------------- scaling
+def scale_profile(profile: RoadProfile, factor: float, *, note: str | None = None) -> RoadProfile:
+    """Multiply the profile's deviations from its first elevation by ``factor``.
+
+    ``z_new = z[0] + factor * (z - z[0])``; RI and IRI are linear in this factor.
+    """
+    if not (math.isfinite(factor) and factor > 0):
+        raise InputError(f"the scale factor must be a positive number, not {factor!r}.")
+    z = profile.elevation_m
+    z_first = z[0]
+    new = z * factor if z_first == 0.0 else z_first + factor * (z - z_first)
+    meta = dict(profile.metadata)
+    meta["scale_factor"] = float(meta.get("scale_factor", 1.0)) * factor
+    if "gd_n0_m3" in meta:
+        meta["gd_n0_m3"] = float(meta["gd_n0_m3"]) * factor * factor
+    if note:
+        meta.setdefault("notes", [])
+        meta["notes"] = [*meta["notes"], note]
+    return RoadProfile(profile.name, profile.spacing_m, new, profile.start_m, meta)
+
+
+def _check_target(value: float, what: str) -> float:
+    if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+        raise InputError(f"the target {what} must be a positive number in m/km, not {value!r}.")
+    return float(value)
+
+
+def scale_to_ri(profile: RoadProfile, target_ri_mkm: float) -> RoadProfile:
+    """Scale a profile (about its first elevation) so that its RI equals ``target_ri_mkm``."""
+    target = _check_target(target_ri_mkm, "RI")
+    ri = roughness_index_mkm(profile)
+    if ri == 0.0:
+        raise InputError(f"road '{profile.name}' is flat (RI = 0) and cannot be scaled to an RI.")
+    return scale_profile(profile, target / ri, note=f"scaled to RI {target:g} m/km")
+
+
+def scale_to_iri(profile: RoadProfile, target_iri_mkm: float) -> RoadProfile:
+    """Scale a profile (about its first elevation) so that its IRI equals ``target_iri_mkm``."""
+    target = _check_target(target_iri_mkm, "IRI")
+    iri = iri_mkm(profile)
+    if iri == 0.0:
+        raise InputError(f"road '{profile.name}' is flat (IRI = 0) and cannot be scaled to an IRI.")
+    return scale_profile(profile, target / iri, note=f"scaled to IRI {target:g} m/km")
+
+
+# --------------------------------------------------------------------------- ISO 8608
+def iso8608_class(gd_n0_m3: float) -> str:
+    """ISO 8608 road class letter (A-H) of a displacement PSD level Gd(n0) in m^3."""
+    if not (math.isfinite(gd_n0_m3) and gd_n0_m3 >= 0):
+        raise InputError(f"Gd(n0) must be a non-negative number in m^3, not {gd_n0_m3!r}.")
+    for letter, (_, _, upper) in ISO8608_CLASSES.items():
+        if gd_n0_m3 < upper:
+            return letter
+    return "H"  # pragma: no cover - H has no upper limit
+
+
+def iso8608_gd_n0(road_class: str) -> float:
+    """Geometric-mean Gd(n0) (m^3) of an ISO 8608 class letter."""
+    key = str(road_class).strip().upper()
+    if key not in ISO8608_CLASSES:
+        raise InputError(f"ISO 8608 class must be one of A-H, not {road_class!r}.")
+    return ISO8608_CLASSES[key][1]
+
+
+def iso8608_psd_m3(n_cpm: np.ndarray, gd_n0_m3: float, waviness: float = 2.0) -> np.ndarray:
+    """ISO 8608 displacement PSD Gd(n) = Gd(n0) (n/n0)^-w (m^3) at wavenumbers n (cycles/m)."""
+    ratio = ISO8608_N0_CPM / np.asarray(n_cpm, dtype=np.float64)
+    if waviness == 2.0:
+        # plain multiplications: exactly rounded, so identical on every machine
+        return gd_n0_m3 * (ratio * ratio)
+    return gd_n0_m3 * np.array([math.pow(r, waviness) for r in ratio.tolist()])
+
+
+def synthesize_iso8608(
+    *,
+    length_m: float,
+    seed: int,
+    road_class: str | None = None,
+    gd_n0_m3: float | None = None,
+    spacing_m: float = 0.05,
+    waviness: float = ISO8608_WAVINESS,
+    n_min_cpm: float = ISO8608_N_MIN_CPM,
+    n_max_cpm: float = ISO8608_N_MAX_CPM,
+    name: str | None = None,
+) -> RoadProfile:
+    """Random road profile with an ISO 8608 displacement PSD, deterministic for a seed.
+
+    The profile is a sum of harmonics at the wavenumbers ``n_k = k / (M dx)`` of an M-point
+    grid (M a power of two, at least twice the profile length, so the profile is not
+    periodic), each ``a_k cos(2 pi n_k x) + b_k sin(2 pi n_k x)`` with ``a_k, b_k`` independent
+    normal variables of variance ``Gd(n_k) dn`` (a Gaussian random process with one-sided
+    PSD Gd), for ``n_min_cpm <= n_k <= n_max_cpm``. It is evaluated by an inverse real FFT
+    (numpy's pocketfft) and shifted to start at z = 0. The random numbers come from
+    ``numpy.random.default_rng(seed)`` (PCG64, machine-independent) and no
+    machine-dependent transcendental function is used for w = 2.
+
+    Parameters
+    ----------
+    length_m : float
+        Profile length (m); rounded down to a whole number of spacings.
+    seed : int
+        Non-negative integer seed.
+    road_class : str, optional
+        ISO 8608 class A-H; Gd(n0) is the class's geometric mean. Give this or ``gd_n0_m3``.
+    gd_n0_m3 : float, optional
+        Gd(n0) in m^3 at n0 = 0.1 cycles/m.
+    spacing_m : float
+        Sample spacing (m).
+    waviness : float
+        PSD exponent w.
+    n_min_cpm, n_max_cpm : float
+        Synthesised wavenumber band (cycles/m); n_max is clipped to the Nyquist wavenumber.
+    name : str, optional
+        Profile name (default ``iso8608-<class>-<seed>``).
+    """
+    if (road_class is None) == (gd_n0_m3 is None):
+        raise InputError("give exactly one of road_class (A-H) and gd_n0_m3.")
+    gd = iso8608_gd_n0(road_class) if road_class is not None else float(gd_n0_m3)
+    if not (math.isfinite(gd) and gd > 0):
+        raise InputError(f"gd_n0_m3 must be a positive number in m^3, not {gd_n0_m3!r}.")
+    for label, value in (("length_m", length_m), ("spacing_m", spacing_m)):
+        if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+            raise InputError(f"{label} must be a positive number of metres, not {value!r}.")
+    if not (isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed >= 0):
+        raise InputError(f"seed must be a non-negative integer, not {seed!r}.")
+    if not (math.isfinite(waviness) and 0.5 <= waviness <= 5.0):
+        raise InputError(f"waviness w must lie between 0.5 and 5, not {waviness!r}.")
+    nyquist = 0.5 / spacing_m
+    notes = []
+    if n_max_cpm > nyquist:
+        notes.append(f"n_max clipped from {n_max_cpm:g} to the Nyquist {nyquist:g} cycles/m")
+        n_max_cpm = nyquist
+    if not (0 < n_min_cpm < n_max_cpm):
+        raise InputError(
+            f"the band needs 0 < n_min_cpm < n_max_cpm, got {n_min_cpm!r} and {n_max_cpm!r}."
+        )
+    n_points = int(math.floor(length_m / spacing_m + 1e-9)) + 1
+    if n_points < 2:
+        raise InputError(f"length_m {length_m!r} is shorter than one spacing {spacing_m!r}.")
+    m_fft = 1
+    while m_fft < max(2 * n_points, int(math.ceil(8.0 / (n_min_cpm * spacing_m)))):
+        m_fft *= 2
+    dn = 1.0 / (m_fft * spacing_m)
+    k = np.arange(m_fft // 2 + 1)
+    n_k = k / (m_fft * spacing_m)
+    rng = np.random.default_rng(int(seed))
+    a = rng.standard_normal(k.size)
+    b = rng.standard_normal(k.size)
+    band = (n_k >= n_min_cpm) & (n_k <= n_max_cpm) & (k > 0) & (k < m_fft // 2)
+    sigma = np.zeros(k.size)
+    sigma[band] = np.sqrt(iso8608_psd_m3(n_k[band], gd, waviness) * dn)
+    half_m_sigma = (0.5 * m_fft) * sigma
+    coeffs = half_m_sigma * a - 1j * (half_m_sigma * b)
+    z = np.fft.irfft(coeffs, n=m_fft)[:n_points]
+    z = z - z[0]
+    cls = road_class.upper() if road_class is not None else iso8608_class(gd)
+    meta = {
+        "kind": "iso8608-synthetic",
+        "generator": "truckride_sweep.roughness.synthesize_iso8608",
+        "seed": int(seed),
+        "gd_n0_m3": gd,
+        "waviness": float(waviness),
+        "n_min_cpm": float(n_min_cpm),
+        "n_max_cpm": float(n_max_cpm),
+        "fft_points": m_fft,
+        "numpy_version": np.__version__,
+        "iso_class_nominal": cls,
+    }
+    if notes:
+        meta["notes"] = notes
+    return RoadProfile(name or f"iso8608-{cls}-{seed}", float(spacing_m), z, 0.0, meta)
+
+
+# --------------------------------------------------------------------------- PSD
+def profile_psd(
+    profile: RoadProfile, *, resolution_cpm: float = 0.01, detrend: str = "linear"
+) -> pd.DataFrame:
+    """One-sided spatial displacement PSD of a profile by Welch's method.
+
+    Hann windows of ``1 / resolution_cpm`` metres (at most the whole profile), 50 % overlap,
+    each window detrended (linear by default, which removes grade).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``wavenumber_cpm`` (cycles/m, zero excluded) and ``psd_m3`` (m^2 per cycle/m).
+    """
+    from scipy.signal import welch
+
+    profile = _as_profile(profile)
+    if not (resolution_cpm > 0):
+        raise InputError(f"resolution_cpm must be positive, not {resolution_cpm!r}.")
+    nperseg = int(min(profile.n_points, round(1.0 / (resolution_cpm * profile.spacing_m))))
+    if nperseg < 8:
+        raise InputError(f"road '{profile.name}' is too short for a PSD at this resolution.")
+    n, p = welch(
+        np.asarray(profile.elevation_m),
+        fs=1.0 / profile.spacing_m,
+        window="hann",
+        nperseg=nperseg,
+        noverlap=nperseg // 2,
+        detrend=detrend,
+        scaling="density",
+    )
+    keep = n > 0
+    return pd.DataFrame({"wavenumber_cpm": n[keep], "psd_m3": p[keep]})
+
+
+def psd_class_table(
+    profile: RoadProfile | None = None,
+    *,
+    psd: pd.DataFrame | None = None,
+    n_min_cpm: float = ISO8608_N_MIN_CPM,
+    n_max_cpm: float = ISO8608_N_MAX_CPM,
+) -> pd.DataFrame:
+    """Compare a profile's Welch PSD with the ISO 8608 class bands, octave by octave.
+
+    Octave bands are centred on ``n0 * 2^j`` inside ``[n_min_cpm, n_max_cpm]`` (0.0125 ...
+    1.6 cycles/m by default) wherever the PSD has at least two bins. For each band the table
+    gives the mean measured PSD, the equivalent Gd(n0) (the band's arithmetic mean of
+    ``psd * (n / n0)^2``, i.e. the level of the w = 2 line through the band) and its class.
+    """
+    if psd is None:
+        if profile is None:
+            raise InputError("give a profile or a PSD table.")
+        psd = profile_psd(_as_profile(profile))
+    n = psd["wavenumber_cpm"].to_numpy()
+    p = psd["psd_m3"].to_numpy()
+    rows = []
+    for j in range(-4, 6):
+        centre = ISO8608_N0_CPM * 2.0**j
+        low, high = centre / math.sqrt(2.0), centre * math.sqrt(2.0)
+        if centre < n_min_cpm or centre > n_max_cpm:
+            continue
+        sel = (n >= low) & (n < high)
+        if sel.sum() < 2:
+            continue
+        gd_equiv = float(np.mean(p[sel] * (n[sel] / ISO8608_N0_CPM) ** 2))
+        rows.append(
+            {
+                "band_centre_cpm": centre,
+                "band_low_cpm": low,
+                "band_high_cpm": high,
+                "n_bins": int(sel.sum()),
+                "psd_mean_m3": float(np.mean(p[sel])),
+                "gd_n0_equiv_m3": gd_equiv,
+                "iso_class": iso8608_class(gd_equiv),
+            }
+        )
+    return pd.DataFrame(
+        rows,
+        columns=[
+            "band_centre_cpm",
+            "band_low_cpm",
+            "band_high_cpm",
+            "n_bins",
+            "psd_mean_m3",
+            "gd_n0_equiv_m3",
+            "iso_class",
+        ],
+    )
+
+
+def fit_iso8608(
+    psd: pd.DataFrame,
+    *,
+    n_min_cpm: float = ISO8608_N_MIN_CPM,
+    n_max_cpm: float = ISO8608_N_MAX_CPM,
+) -> dict[str, float | str]:
+    """Fit the ISO 8608 line to a PSD, octave band by octave band.
+
+    The PSD is first averaged in octave bands (`psd_class_table`), which keeps the fit
+    nearly free of the downward bias of a log-domain fit to raw Welch bins. Returns Gd(n0)
+    with w fixed at 2 (geometric mean of the bands' equivalent Gd(n0)), its class, and the free
+    least-squares line through the band means in log-log axes (Gd(n0), w).
+    """
+    table = psd_class_table(psd=psd, n_min_cpm=n_min_cpm, n_max_cpm=n_max_cpm)
+    if len(table) < 2:
+        raise InputError("the PSD covers fewer than 2 octave bands of 0.011-2.83 cycles/m.")
+    gd2 = 10.0 ** float(np.mean(np.log10(table["gd_n0_equiv_m3"].to_numpy())))
+    x = np.log10(table["band_centre_cpm"].to_numpy() / ISO8608_N0_CPM)
+    y = np.log10(table["gd_n0_equiv_m3"].to_numpy()) - 2.0 * x  # band level at its centre
+    slope, intercept = np.polyfit(x, y, 1)
+    return {
+        "gd_n0_m3": gd2,
+        "iso_class": iso8608_class(gd2),
+        "gd_n0_free_m3": 10.0**intercept,
+        "waviness_free": -float(slope),
+    }
+
+
+def plot_psd(
+    profile: RoadProfile,
+    path: str | Path,
+    *,
+    psd: pd.DataFrame | None = None,
+    dpi: int = 110,
+) -> Path:
+    """Write a log-log PNG of the profile's PSD over the ISO 8608 class boundaries.
+
+    Uses matplotlib's Agg canvas directly (no pyplot state, no display needed). The file is
+    written to a temporary name and renamed, so nothing half-written is left on error.
+    """
+    import os
+    import tempfile
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    profile = _as_profile(profile)
+    psd = profile_psd(profile) if psd is None else psd
+    path = Path(path)
+    fig = Figure(figsize=(7.0, 5.0))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    n = psd["wavenumber_cpm"].to_numpy()
+    ax.loglog(n, psd["psd_m3"].to_numpy(), color="k", lw=1.0, label=f"{profile.name} (Welch)")
+    n_line = np.array([max(n.min(), 1e-3), n.max()])
+    for k, letter in enumerate("ABCDEFGH"):
+        lower, mean, _ = ISO8608_CLASSES[letter]
+        if k > 0:
+            ax.loglog(n_line, iso8608_psd_m3(n_line, lower), color="0.6", lw=0.8, ls="--")
+        ax.text(
+            n_line[0] * 1.1,
+            float(iso8608_psd_m3(n_line[:1], mean)[0]),
+            letter,
+            color="0.4",
+            fontsize=9,
+            va="center",
+        )
+    fit = fit_iso8608(psd)
+    ax.loglog(
+        n_line,
+        iso8608_psd_m3(n_line, float(fit["gd_n0_m3"])),
+        color="tab:red",
+        lw=1.0,
+        label=(f"w = 2 fit: Gd(n0) = {float(fit['gd_n0_m3']):.3g} m^3 (class {fit['iso_class']})"),
+    )
+    p = psd["psd_m3"].to_numpy()
+    ax.set_ylim(max(p[p > 0].min(), 1e-12) / 3.0, p.max() * 10.0)
+    ax.set_xlabel("wavenumber n (cycles/m)")
+    ax.set_ylabel("displacement PSD Gd(n) (m^3)")
+    ax.set_title(f"{profile.name}: spatial PSD and ISO 8608 classes")
+    ax.grid(True, which="both", lw=0.3, alpha=0.5)
+    ax.legend(loc="lower left", fontsize=8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+# --------------------------------------------------------------------------- summary
+def road_summary(profile: RoadProfile) -> dict[str, Any]:
+    """Name, length, spacing, RI, IRI (NaN below 11 m), fitted ISO 8608 Gd(n0) and class."""
+    profile = _as_profile(profile)
+    try:
+        iri = iri_mkm(profile)
+    except InputError:
+        iri = math.nan
+    try:
+        fit = fit_iso8608(profile_psd(profile))
+        gd, cls = float(fit["gd_n0_m3"]), str(fit["iso_class"])
+    except InputError:
+        gd, cls = math.nan, "-"
+    return {
+        "name": profile.name,
+        "length_m": profile.length_m,
+        "spacing_m": profile.spacing_m,
+        "ri_mkm": roughness_index_mkm(profile),
+        "iri_mkm": iri,
+        "gd_n0_m3": gd,
+        "iso_class": cls,
+        "kind": str(profile.metadata.get("kind", "file")),
+    }
+
+
+def format_summary_table(rows: Sequence[dict[str, Any]]) -> str:
+    """Plain-text table of road summaries (as printed by ``sweep roads list``)."""
+    header = (
+        f"{'name':<16} {'length_m':>9} {'spacing_m':>9} {'RI_m/km':>8} {'IRI_m/km':>9} "
+        f"{'Gd(n0)_m3':>10} {'ISO':>3}  kind"
+    )
+    lines = [header]
+    for r in rows:
+        iri = "n/a" if math.isnan(r["iri_mkm"]) else f"{r['iri_mkm']:.3f}"
+        gd = "n/a" if math.isnan(r["gd_n0_m3"]) else f"{r['gd_n0_m3']:.3g}"
+        lines.append(
+            f"{r['name']:<16} {r['length_m']:>9.2f} {r['spacing_m']:>9.4g} {r['ri_mkm']:>8.3f} "
+            f"{iri:>9} {gd:>10} {r['iso_class']:>3}  {r['kind']}"
+        )
+    return "\n".join(lines)
