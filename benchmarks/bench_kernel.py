@@ -74,7 +74,11 @@ def kernel_cost(road, tire_model: str, duration_s: float, repeats: int) -> dict[
     from truckride_sweep import kernel
     from truckride_sweep.contact import shadow_max
     from truckride_sweep.simulate import (
-        TIRE_MODELS, pack_excitations, pack_vehicle, prepare_road, validate_run,
+        TIRE_MODELS,
+        pack_excitations,
+        pack_vehicle,
+        prepare_road,
+        validate_run,
     )
     from truckride_sweep.vehicle import get_preset
 

@@ -15,7 +15,7 @@ from truckride_sweep.contact import footprint_geometry, shadow_max
 from truckride_sweep.errors import InputError
 from truckride_sweep.modes import system_matrices
 from truckride_sweep.road import RoadProfile, load_road
-from truckride_sweep.simulate import pack_vehicle, prepare_road, simulate
+from truckride_sweep.simulate import fast_length_at_most, pack_vehicle, prepare_road, simulate
 from truckride_sweep.vehicle import get_preset
 
 TRUCK = get_preset()
@@ -216,7 +216,7 @@ def test_rk4_fourth_order_on_free_vibration():
         rec, status, _ = kernel.integrate(z, 0.05, zm, veh, np.zeros(8), 10.0, R, dt, n, n,
                                           kernel.TIRE_POINT, y0)
         assert status == kernel.STATUS_OK
-        return rec[-1, kernel.CH_Z:kernel.CH_Z + 8]
+        return rec[kernel.CH_Z:kernel.CH_Z + 8, -1]
 
     ref = final_state(0.5e-3 / 8, 8 * 400)
     e1 = np.abs(final_state(2e-3, 100) - ref).max()
@@ -239,8 +239,8 @@ def test_free_vibration_frequency_matches_tangent_stiffness_modes():
     rec, status, _ = kernel.integrate(z, 0.05, zm, veh, np.zeros(8), 5.0, R, 2.5e-4, 8000, 1,
                                       kernel.TIRE_FOOTPRINT, y0)
     assert status == kernel.STATUS_OK
-    zur = rec[:, kernel.CH_ZUR]
-    t = rec[:, kernel.CH_T]
+    zur = rec[kernel.CH_ZUR]
+    t = rec[kernel.CH_T]
     # Upward zero crossings over the first 0.6 s (the unsprung mode decays by ~8 % per cycle).
     keep = t < 0.6
     s = zur[keep] - np.median(zur[(t > 0.6) & (t < 1.0)])
@@ -418,8 +418,25 @@ def test_default_duration_uses_whole_road():
     t_end = res.t_s[-1]
     x_front_edge = R + TRUCK.wheelbase_m + v * t_end + R
     assert x_front_edge <= road.length_m + 1e-9
-    assert road.length_m - x_front_edge < 10 * v * 1e-3 + 1e-9  # one record = 10 steps
+    # The window's length in records is trimmed to a fast FFT length: at most 1 % shorter.
+    n_window = res.t_s.size - res.window_start
+    assert road.length_m - x_front_edge < 0.01 * n_window * 10 * v * 1e-3 + 10 * v * 1e-3
     assert res.params["duration_s"] == pytest.approx(t_end - 3.0, abs=1e-9)
+    assert n_window == pytest.approx(res.params["duration_s"] * 100, abs=1e-6)
+
+
+def test_fast_length_at_most():
+    """Brute force: the largest n' <= n whose prime factors are all <= 13."""
+
+    def smooth(m):
+        for p in (2, 3, 5, 7, 11, 13):
+            while m % p == 0:
+                m //= p
+        return m == 1
+
+    for n in (1, 2, 17, 997, 30001, 33001, 45677):
+        want = max(m for m in range(1, n + 1) if smooth(m))
+        assert fast_length_at_most(n) == want
 
 
 def test_prepare_road_taper():
@@ -434,8 +451,9 @@ def test_prepare_road_taper():
 
 def test_window_and_to_pandas():
     res = simulate(TRUCK, flat_road(300), speed_kmh=60, duration_s=2.0, run_in_s=1.0)
-    assert res.t_s[res.window_start] == pytest.approx(1.0)
-    assert res.t_s[res.window_start - 1] < 1.0
+    # The window is the last duration_s seconds, (run_in, end]: 2000 records at 1 kHz.
+    assert res.t_s[res.window_start - 1] == pytest.approx(1.0)
+    assert res.t_s.size - res.window_start == 2000
     df = res.to_pandas()
     assert len(df) == res.t_s.size
     assert df["window"].sum() == res.t_s.size - res.window_start

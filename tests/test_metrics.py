@@ -151,17 +151,17 @@ def test_driver_measures():
 
 def test_metric_window_honours_run_in():
     """t = k dt accumulated in floating point (so t[3000] may be 2.9999999999999996):
-    the window starts exactly at sample 3000 for a 3 s run-in at 1 kHz; a spike before it
-    changes no measure, the same spike inside it does."""
+    the window starts exactly after sample 3000 (t = 3 s, the end of the run-in) for a 3 s
+    run-in at 1 kHz; a spike before it changes no measure, the same spike inside it does."""
     t = np.cumsum(np.full(33_000, 1e-3)) - 1e-3
     sl = metric_window(t, 3.0)
-    assert sl.start == 3000
+    assert sl.start == 3001
     rng = np.random.default_rng(6)
     force = 30_000.0 + 1000.0 * rng.normal(size=t.size)
     bounce = rng.normal(size=t.size)
     spiked_force, spiked_bounce = force.copy(), bounce.copy()
     spiked_force[1500] = 1e6
-    spiked_bounce[2999] = 1e3
+    spiked_bounce[3000] = 1e3
 
     def measures(f, b):
         full = _job(t.size, force_f=f, bounce=b)
@@ -169,7 +169,7 @@ def test_metric_window_honours_run_in():
 
     assert measures(spiked_force, spiked_bounce) == measures(force, bounce)
     inside = force.copy()
-    inside[3000] = 1e6
+    inside[3001] = 1e6
     assert measures(inside, bounce)["force_max_f_n"] == 1e6
 
 
@@ -181,7 +181,7 @@ def test_metric_window_errors():
         metric_window(t[::-1], 0.0)
     with pytest.raises(InputError):
         metric_window(t, -1.0)
-    assert metric_window(t, 0.0) == slice(0, None)
+    assert metric_window(t, 0.0) == slice(1, None)
 
 
 def _periodic_noise(rng, n, shape):

@@ -281,12 +281,13 @@ def summarize_cmd(
         None, help="Comma-separated axes to tabulate against, e.g. speed_kmh,road."
     ),
     figures: bool = typer.Option(True, help="Draw PNG figures."),
+    jobs: int = typer.Option(-1, "-j", "--jobs", help="Processes drawing figures; -1: all."),
 ) -> None:
     """Print tables of measures against the swept axes; write them as CSV and draw figures."""
     from truckride_sweep.summarize import format_tables, summarize
 
     axes = [a.strip() for a in by.split(",") if a.strip()] if by else None
-    summary = summarize(results_dir, by=axes, figures=figures)
+    summary = summarize(results_dir, by=axes, figures=figures, n_jobs=jobs)
     typer.echo(format_tables(summary))
     typer.echo(f"\n{len(summary.csv_files)} tables and {len(summary.figures)} figures in "
                f"{summary.out_dir}")

@@ -118,21 +118,16 @@ def footprint_contact(road_z, n, dx, zmax, xc, zc, r):
     if i_hi > n - 2:
         i_hi = n - 2
 
-    first = -1
+    # Branch-free scan (the loop exits mispredict less than two searches with early breaks).
+    first = n
+    last = -1
     for i in range(i_lo, i_hi + 1):
         ex = i * dx - xc
         ez = road_z[i] - zc
-        if ez >= 0.0 or ex * ex + ez * ez < r2:
-            first = i
-            break
-    if first >= 0:
-        last = first
-        for i in range(i_hi, first, -1):
-            ex = i * dx - xc
-            ez = road_z[i] - zc
-            if ez >= 0.0 or ex * ex + ez * ez < r2:
-                last = i
-                break
+        inside = (ez >= 0.0) | (ex * ex + ez * ez < r2)
+        last = i if inside else last
+        first = i if (inside & (first == n)) else first
+    if last >= 0:
         # P1: the segment entering the first inside vertex, lower root.
         ax = (first - 1) * dx - xc
         az = road_z[first - 1] - zc
@@ -194,36 +189,38 @@ _SHAPE_U_MAX = 0.36
 
 
 @njit(nogil=True, cache=True, inline="always")
-def footprint_shape(sin_a):
-    """sin(alpha) - alpha cos(alpha) as a function of s = sin(alpha), 0 <= s <= 1 (2.6)."""
-    u = sin_a * sin_a
+def footprint_shape_u(u):
+    """(sin a - a cos a) / sin a as a function of u = sin^2 a, 0 <= u <= 1 (2.6).
+
+    Taking u (not sin a) lets the caller start the polynomial before the square root of the
+    chord is known; Estrin's scheme keeps the dependency chain a few multiplications deep.
+    """
     if u <= _SHAPE_U_MAX:
         c = _SHAPE_COEFFS
-        p = c[14]
-        p = p * u + c[13]
-        p = p * u + c[12]
-        p = p * u + c[11]
-        p = p * u + c[10]
-        p = p * u + c[9]
-        p = p * u + c[8]
-        p = p * u + c[7]
-        p = p * u + c[6]
-        p = p * u + c[5]
-        p = p * u + c[4]
-        p = p * u + c[3]
-        p = p * u + c[2]
-        p = p * u + c[1]
-        p = p * u + c[0]
-        return sin_a * u * p
-    return sin_a - math.asin(sin_a) * math.sqrt(1.0 - u)
+        u2 = u * u
+        u4 = u2 * u2
+        u8 = u4 * u4
+        q0 = c[0] + c[1] * u + (c[2] + c[3] * u) * u2
+        q1 = c[4] + c[5] * u + (c[6] + c[7] * u) * u2
+        q2 = c[8] + c[9] * u + (c[10] + c[11] * u) * u2
+        q3 = c[12] + c[13] * u + c[14] * u2
+        return u * (q0 + q1 * u4 + (q2 + q3 * u4) * u8)
+    s = math.sqrt(u)
+    return 1.0 - math.asin(s) * math.sqrt(1.0 - u) / s
 
 
 @njit(nogil=True, cache=True, inline="always")
-def footprint_force(road_z, n, dx, zmax, xc, zc, r, inv_2r, two_kr_r, c_tire, speed_ms, zu_dot):
+def footprint_shape(sin_a):
+    """sin(alpha) - alpha cos(alpha) as a function of s = sin(alpha), 0 < s <= 1 (2.6)."""
+    return sin_a * footprint_shape_u(sin_a * sin_a)
+
+
+@njit(nogil=True, cache=True, inline="always")
+def footprint_force(road_z, n, dx, zmax, xc, zc, r, inv_4r2, two_kr_r, c_tire, speed_ms, zu_dot):
     """Vertical force of the adaptive foot-print tire (MODEL.md section 3; (2.6), (2.11)-(2.16)).
 
     ``road_z``, ``n``, ``dx``, ``zmax``, ``xc``, ``zc``, ``r`` as in `footprint_contact`;
-    ``inv_2r`` = 1 / (2 r) and ``two_kr_r`` = 2 K_r r. The chord P1P2 has half-angle alpha,
+    ``inv_4r2`` = 1 / (4 r^2) and ``two_kr_r`` = 2 K_r r. The chord P1P2 has half-angle alpha,
     sin(alpha) = |P1P2| / (2 r), and inclination gamma; the net force is normal to it:
     F_n = 2 K_r r (sin a - a cos a) - c_t (z_u' cos g - V sin g), F_t = max(F_n, 0) cos g.
 
@@ -239,17 +236,21 @@ def footprint_force(road_z, n, dx, zmax, xc, zc, r, inv_2r, two_kr_r, c_tire, sp
         return 0.0, 0.0
     cx = x2 - x1
     cz = z2 - z1
-    chord = math.sqrt(cx * cx + cz * cz)
-    if chord <= 0.0:
+    chord2 = cx * cx + cz * cz
+    if chord2 <= 0.0:
         return 0.0, 0.0
-    sin_a = chord * inv_2r
-    if sin_a > 1.0:
-        sin_a = 1.0
+    u = chord2 * inv_4r2
+    if u > 1.0:
+        u = 1.0
+    # The polynomial in u and the square root of the chord are independent: they overlap.
+    shape = footprint_shape_u(u)
+    chord = math.sqrt(chord2)
+    sin_a = math.sqrt(u)
     inv_chord = 1.0 / chord
     cos_g = cx * inv_chord
     sin_g = cz * inv_chord
     # Damping acts on the normal relative velocity at the patch mid-point (2.13).
-    fn = two_kr_r * footprint_shape(sin_a) - c_tire * (zu_dot * cos_g - speed_ms * sin_g)
+    fn = two_kr_r * sin_a * shape - c_tire * (zu_dot * cos_g - speed_ms * sin_g)
     if fn <= 0.0:
         return 0.0, sin_a
     return fn * cos_g, sin_a

@@ -8,7 +8,7 @@ Layout of the packed parameter vectors (built by `truckride_sweep.simulate`):
 
 ``veh`` (`VEH_*` indices): M, I_y, m_uf, m_ur, k_sf, k_sr, c_sf, c_sr, k_tf, k_tr, c_tf, c_tr,
 l_f, l_r, R_w, delta_s_f, delta_s_r, K_r_f, K_r_r, P_f, P_r, then the reciprocals 1/M, 1/I_y,
-1/m_uf, 1/m_ur, 1/(2 R_w) and the foot-print prefactors 2 K_r R_w of each axle (multiplying by a
+1/m_uf, 1/m_ur, 1/(4 R_w^2) and the foot-print prefactors 2 K_r R_w of each axle (multiplying by a
 stored reciprocal is cheaper than dividing in the time loop).
 
 ``exc`` (`EXC_*` indices): (m e)_f, (m e)_r in kg m; unbalance phases phi_f, phi_r in rad;
@@ -29,7 +29,7 @@ from truckride_sweep.contact import data_pointer, footprint_force, point_force
 (
     VEH_M, VEH_IY, VEH_MUF, VEH_MUR, VEH_KSF, VEH_KSR, VEH_CSF, VEH_CSR, VEH_KTF, VEH_KTR,
     VEH_CTF, VEH_CTR, VEH_LF, VEH_LR, VEH_RW, VEH_DSF, VEH_DSR, VEH_KRF, VEH_KRR, VEH_PF,
-    VEH_PR, VEH_INV_M, VEH_INV_IY, VEH_INV_MUF, VEH_INV_MUR, VEH_INV_2R, VEH_2KRR_F,
+    VEH_PR, VEH_INV_M, VEH_INV_IY, VEH_INV_MUF, VEH_INV_MUR, VEH_INV_4R2, VEH_2KRR_F,
     VEH_2KRR_R,
 ) = range(28)
 N_VEH = 28
@@ -108,11 +108,11 @@ def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, zmax, 
     zc_r = r - veh[VEH_DSR] + zur - dr_r
     if tire_model == TIRE_FOOTPRINT:
         ftf, sin_a_f = footprint_force(
-            road_z, n, dx, zmax, x_f, zc_f, r, veh[VEH_INV_2R], veh[VEH_2KRR_F], veh[VEH_CTF],
+            road_z, n, dx, zmax, x_f, zc_f, r, veh[VEH_INV_4R2], veh[VEH_2KRR_F], veh[VEH_CTF],
             speed_ms, zufd,
         )
         ftr, sin_a_r = footprint_force(
-            road_z, n, dx, zmax, x_r, zc_r, r, veh[VEH_INV_2R], veh[VEH_2KRR_R], veh[VEH_CTR],
+            road_z, n, dx, zmax, x_r, zc_r, r, veh[VEH_INV_4R2], veh[VEH_2KRR_R], veh[VEH_CTR],
             speed_ms, zurd,
         )
     else:
@@ -172,14 +172,15 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
     Returns
     -------
     rec : ndarray
-        (n_records, `N_CH`) recorded channels.
+        (`N_CH`, n_records) recorded channels (records after a failure are NaN).
     status : int
         `STATUS_OK`, or `STATUS_NONFINITE` when the state stopped being finite.
     step : int
         Number of steps completed.
     """
     n_rec = n_steps // record_every + 1
-    rec = np.full((n_rec, N_CH), np.nan)
+    # Channel-major, so that each channel is a contiguous array for the caller without a copy.
+    rec = np.empty((N_CH, n_rec))
     vp = data_pointer(veh)
     zp = data_pointer(road_z)
     zmp = data_pointer(zmax)
@@ -243,26 +244,27 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
         )
         if to_record == 0:
             to_record = record_every
-            rec[i_rec, CH_T] = t
-            rec[i_rec, CH_FF] = ftf
-            rec[i_rec, CH_FR] = ftr
-            rec[i_rec, CH_ZDD] = a0
-            rec[i_rec, CH_THDD] = a1
-            rec[i_rec, CH_ZUFDD] = a2
-            rec[i_rec, CH_ZURDD] = a3
-            rec[i_rec, CH_SIN_ALPHA_F] = alf
-            rec[i_rec, CH_SIN_ALPHA_R] = alr
-            rec[i_rec, CH_Z] = z
-            rec[i_rec, CH_TH] = th
-            rec[i_rec, CH_ZUF] = zuf
-            rec[i_rec, CH_ZUR] = zur
-            rec[i_rec, CH_ZD] = zd
-            rec[i_rec, CH_THD] = thd
-            rec[i_rec, CH_ZUFD] = zufd
-            rec[i_rec, CH_ZURD] = zurd
+            rec[CH_T, i_rec] = t
+            rec[CH_FF, i_rec] = ftf
+            rec[CH_FR, i_rec] = ftr
+            rec[CH_ZDD, i_rec] = a0
+            rec[CH_THDD, i_rec] = a1
+            rec[CH_ZUFDD, i_rec] = a2
+            rec[CH_ZURDD, i_rec] = a3
+            rec[CH_SIN_ALPHA_F, i_rec] = alf
+            rec[CH_SIN_ALPHA_R, i_rec] = alr
+            rec[CH_Z, i_rec] = z
+            rec[CH_TH, i_rec] = th
+            rec[CH_ZUF, i_rec] = zuf
+            rec[CH_ZUR, i_rec] = zur
+            rec[CH_ZD, i_rec] = zd
+            rec[CH_THD, i_rec] = thd
+            rec[CH_ZUFD, i_rec] = zufd
+            rec[CH_ZURD, i_rec] = zurd
             i_rec += 1
             if not (math.isfinite(z + th + zuf + zur + zd + thd + zufd + zurd)):
                 status = STATUS_NONFINITE
+                rec[:, i_rec:] = np.nan
                 break
         to_record -= 1
         if step == n_steps:

@@ -97,7 +97,10 @@ def measure_names(*, driver: bool = False) -> list[str]:
 
 
 def metric_window(t_s, run_in_s: float) -> slice:
-    """Slice selecting the metric window: every sample at or after `run_in_s`.
+    """Slice selecting the metric window: every sample after `run_in_s`, (run_in, t_end].
+
+    The window holds the last ``duration_s`` seconds (MODEL.md section 6) as ``duration_s / dt``
+    samples; the sample at exactly ``t = run_in_s`` closes the run-in and is not part of it.
 
     Parameters
     ----------
@@ -105,7 +108,8 @@ def metric_window(t_s, run_in_s: float) -> slice:
         Sample times in s, finite and strictly increasing.
     run_in_s : float
         Run-in to discard, s, >= 0. A sample whose time is within one millionth of a sample
-        interval below `run_in_s` counts as at it (so that t = k dt rounding cannot drop it).
+        interval of `run_in_s` counts as at it (so that t = k dt rounding cannot move the
+        window by a sample).
 
     Returns
     -------
@@ -124,7 +128,7 @@ def metric_window(t_s, run_in_s: float) -> slice:
     if not math.isfinite(run_in) or run_in < 0.0:
         raise InputError(f"run_in_s={run_in_s!r} must be a finite number of seconds >= 0.")
     tol = 1e-6 * float(np.min(dt))
-    start = int(np.searchsorted(t, run_in - tol, side="left"))
+    start = int(np.searchsorted(t, run_in + tol, side="right"))
     if t.size - start < MIN_SAMPLES:
         raise InputError(
             f"run_in_s={run_in:g} leaves {t.size - start} samples of a {t[-1] - t[0]:g} s record; "

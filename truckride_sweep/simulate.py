@@ -16,6 +16,7 @@ import numpy as np
 from truckride_sweep import kernel
 from truckride_sweep.contact import shadow_max
 from truckride_sweep.errors import InputError, SimulationError
+from truckride_sweep.metrics import metric_window
 from truckride_sweep.vehicle import Vehicle, get_preset
 
 TIRE_MODELS = {"footprint": kernel.TIRE_FOOTPRINT, "point": kernel.TIRE_POINT}
@@ -125,6 +126,25 @@ def validate_run(
     return RunSpan(duration_s=total - run_in, total_s=total, n_steps=n_steps, x0_m=x0)
 
 
+def fast_length_at_most(n: int) -> int:
+    """Largest 13-smooth number (no prime factor above 13) not above ``n >= 1``.
+
+    numpy's FFT (pocketfft) is fast on such lengths and ~15 times slower on lengths with a large
+    prime factor. Below 10^6 consecutive 13-smooth numbers are less than 1 % apart.
+    """
+    best = 1
+    stack = [(1, 0)]
+    primes = (2, 3, 5, 7, 11, 13)
+    while stack:
+        value, i = stack.pop()
+        best = max(best, value)
+        for j in range(i, len(primes)):
+            nxt = value * primes[j]
+            if nxt <= n:
+                stack.append((nxt, j))
+    return best
+
+
 def prepare_road(elevation_m: np.ndarray, spacing_m: float, taper_m: float) -> np.ndarray:
     """Shift a profile to start at 0 and blend in its first `taper_m` metres (MODEL.md section 5).
 
@@ -152,7 +172,7 @@ def pack_vehicle(vehicle: Vehicle) -> np.ndarray:
             v.static_deflection_r_m, v.k_radial_f_npmrad, v.k_radial_r_npmrad,
             v.static_load_f_n, v.static_load_r_n,
             1.0 / v.sprung_mass_kg, 1.0 / v.pitch_inertia_kgm2, 1.0 / v.unsprung_mass_f_kg,
-            1.0 / v.unsprung_mass_r_kg, 0.5 / v.wheel_radius_m,
+            1.0 / v.unsprung_mass_r_kg, 0.25 / v.wheel_radius_m**2,
             2.0 * v.k_radial_f_npmrad * v.wheel_radius_m,
             2.0 * v.k_radial_r_npmrad * v.wheel_radius_m,
         ],
@@ -211,14 +231,16 @@ class SimulationResult:
         Sprung-mass bounce (at the CG) and pitch accelerations.
     acc_unsprung_f_ms2, acc_unsprung_r_ms2 : ndarray
         Unsprung-mass accelerations.
-    alpha_f_rad, alpha_r_rad : ndarray
-        Contact half-angles (0 for the point-contact tire and in wheel hop).
+    sin_alpha_f, sin_alpha_r : ndarray
+        Sines of the contact half-angles (0 for the point-contact tire and in wheel hop); see
+        the `alpha_f_rad`, `patch_length_f_m` properties.
     states : ndarray
         (n, 8) states [z, theta, z_uf, z_ur, z', theta', z_uf', z_ur'].
     sample_rate_hz : float
         Recording rate, 1 / (dt_s * record_every).
     window_start : int
-        Index of the first record of the metric window (t >= run_in_s).
+        Index of the first record of the metric window, the first after t = run_in_s
+        (`truckride_sweep.metrics.metric_window`).
     params : dict
         Every input of the run (vehicle parameters, excitations, simulation settings, road).
     """
@@ -230,8 +252,8 @@ class SimulationResult:
     acc_pitch_rads2: np.ndarray
     acc_unsprung_f_ms2: np.ndarray
     acc_unsprung_r_ms2: np.ndarray
-    alpha_f_rad: np.ndarray
-    alpha_r_rad: np.ndarray
+    sin_alpha_f: np.ndarray
+    sin_alpha_r: np.ndarray
     states: np.ndarray
     sample_rate_hz: float
     window_start: int
@@ -247,14 +269,24 @@ class SimulationResult:
         return self.vehicle.static_load_r_n
 
     @property
+    def alpha_f_rad(self) -> np.ndarray:
+        """Front contact half-angle, rad."""
+        return np.arcsin(self.sin_alpha_f)
+
+    @property
+    def alpha_r_rad(self) -> np.ndarray:
+        """Rear contact half-angle, rad."""
+        return np.arcsin(self.sin_alpha_r)
+
+    @property
     def patch_length_f_m(self) -> np.ndarray:
         """Front contact-patch length 2 R_w sin(alpha_f), m."""
-        return 2.0 * self.vehicle.wheel_radius_m * np.sin(self.alpha_f_rad)
+        return 2.0 * self.vehicle.wheel_radius_m * self.sin_alpha_f
 
     @property
     def patch_length_r_m(self) -> np.ndarray:
         """Rear contact-patch length 2 R_w sin(alpha_r), m."""
-        return 2.0 * self.vehicle.wheel_radius_m * np.sin(self.alpha_r_rad)
+        return 2.0 * self.vehicle.wheel_radius_m * self.sin_alpha_r
 
     def driver_acc_ms2(self, driver_offset_m: float) -> np.ndarray:
         """Vertical acceleration at a point `driver_offset_m` ahead of the CG, z'' + x theta''.
@@ -445,7 +477,16 @@ def simulate(
     }
     exc = pack_excitations(vehicle, exc_in)
     # The last record must fall on the last step, so the run ends on a whole number of records.
-    n_steps = (span.n_steps // int(record_every)) * int(record_every)
+    re_ = int(record_every)
+    n_rec = span.n_steps // re_
+    if duration_s is None:
+        # "As long as the road allows": end the window on a length with small prime factors,
+        # which makes the FFTs of the weighted measures ~15 times cheaper (at most 1 % of the
+        # window, typically 0.3 %, is given up).
+        k0 = int(math.ceil(float(run_in_s) / (float(dt_s) * re_) - 1e-6))
+        if n_rec > k0:
+            n_rec = k0 + fast_length_at_most(n_rec - k0)
+    n_steps = n_rec * re_
     if n_steps < 1:
         raise InputError("the run is shorter than one record; lower record_every or dt_s.")
     span = RunSpan(
@@ -471,8 +512,8 @@ def simulate(
             "or check the vehicle parameters."
         )
     dt_rec = float(dt_s) * int(record_every)
-    t = rec[:, kernel.CH_T]
-    window_start = int(np.searchsorted(t, float(run_in_s) - 1e-9 * dt_rec))
+    t = rec[kernel.CH_T]
+    window_start = metric_window(t, float(run_in_s)).start
     params: dict[str, Any] = {
         **vehicle.to_dict(),
         **{k: float(v) for k, v in exc_in.items()},
@@ -488,18 +529,18 @@ def simulate(
         "road_spacing_m": spacing,
         "driver_offset_m": driver_offset_m,
     }
-    c = np.ascontiguousarray
+    # Rows of the channel-major record array are contiguous: no copies.
     return SimulationResult(
-        t_s=c(t),
-        force_f_n=c(rec[:, kernel.CH_FF]),
-        force_r_n=c(rec[:, kernel.CH_FR]),
-        acc_bounce_ms2=c(rec[:, kernel.CH_ZDD]),
-        acc_pitch_rads2=c(rec[:, kernel.CH_THDD]),
-        acc_unsprung_f_ms2=c(rec[:, kernel.CH_ZUFDD]),
-        acc_unsprung_r_ms2=c(rec[:, kernel.CH_ZURDD]),
-        alpha_f_rad=np.arcsin(rec[:, kernel.CH_SIN_ALPHA_F]),
-        alpha_r_rad=np.arcsin(rec[:, kernel.CH_SIN_ALPHA_R]),
-        states=c(rec[:, kernel.CH_Z:kernel.CH_Z + 8]),
+        t_s=t,
+        force_f_n=rec[kernel.CH_FF],
+        force_r_n=rec[kernel.CH_FR],
+        acc_bounce_ms2=rec[kernel.CH_ZDD],
+        acc_pitch_rads2=rec[kernel.CH_THDD],
+        acc_unsprung_f_ms2=rec[kernel.CH_ZUFDD],
+        acc_unsprung_r_ms2=rec[kernel.CH_ZURDD],
+        sin_alpha_f=rec[kernel.CH_SIN_ALPHA_F],
+        sin_alpha_r=rec[kernel.CH_SIN_ALPHA_R],
+        states=rec[kernel.CH_Z:kernel.CH_Z + 8].T,
         sample_rate_hz=1.0 / dt_rec,
         window_start=window_start,
         vehicle=vehicle,

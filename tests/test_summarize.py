@@ -1,0 +1,92 @@
+"""Summaries of a small sweep: tables, changes against the baseline, figures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from truckride_sweep.errors import InputError
+from truckride_sweep.execute import run_sweep
+from truckride_sweep.plan import make_plan, parse_spec
+from truckride_sweep.results import read_metrics
+from truckride_sweep.summarize import excitation_label, summarize
+
+REPO = Path(__file__).resolve().parents[1]
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+SPEC = """
+name = "sum"
+[simulation]
+duration_s = 2.0
+run_in_s = 0.5
+psd = true
+psd_max_frequency_hz = 25.0
+[grid]
+speed_kmh = [60, 100]
+road = "smooth"
+[[grid.zip]]
+me_f_kgm = [0.0, 0.4, 0.8]
+me_r_kgm = [0.0, 0.4, 0.4]
+"""
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sum")
+    run_sweep(make_plan(parse_spec(SPEC, base_dir=REPO)), out, n_jobs=1, progress=False)
+    return out
+
+
+def test_tables_csv_and_figures(swept):
+    s = summarize(swept, n_jobs=1)
+    table = s.tables["sum"]
+    assert list(table.columns[:4]) == ["job_id", "speed_kmh", "me_f_kgm", "me_r_kgm"]
+    assert len(table) == 6
+    csv = pd.read_csv(swept / "summary" / "sum.csv")
+    m = read_metrics(swept)
+    np.testing.assert_allclose(csv["dlc_f"], m["dlc_f"], rtol=1e-5)  # CSV keeps 6 digits
+    names = {p.name for p in s.figures}
+    assert {"sum_dlc.png", "sum_bounce.png", "sum_pitch.png", "sum_rsf.png",
+            "sum_psd_60-km-h.png", "sum_psd_100-km-h.png"} <= names
+    for p in s.figures:
+        assert p.read_bytes()[:8] == PNG_MAGIC and p.stat().st_size > 10_000
+
+
+def test_change_against_the_balanced_baseline_of_the_same_speed(swept):
+    """change = 100 (value / baseline - 1), the baseline being me = 0 at the same speed."""
+    s = summarize(swept, figures=False)
+    change = s.tables["sum_change_pct"]
+    m = read_metrics(swept)
+    assert len(change) == 4  # the two baselines are not listed against themselves
+    for _, row in change.iterrows():
+        job = m[m["job_id"] == row["job_id"]].iloc[0]
+        base = m[(m["speed_kmh"] == job["speed_kmh"]) & (m["me_f_kgm"] == 0.0)].iloc[0]
+        expected = 100.0 * (job["dlc_r"] / base["dlc_r"] - 1.0)
+        assert row["dlc_r_pct"] == pytest.approx(expected, rel=1e-12)
+    # unbalance raises the DLC at 100 km/h (thesis Figure 4.1): a sanity check of the sign
+    assert (change[change["speed_kmh"] == 100.0]["dlc_f_pct"] > 0).all()
+
+
+def test_by_axes_averages_over_the_others(swept):
+    s = summarize(swept, by=["speed_kmh"], figures=False)
+    t = s.tables["by_speed_kmh"]
+    m = read_metrics(swept)
+    assert list(t["n_jobs"]) == [3, 3]
+    assert t["dlc_f"].iloc[0] == pytest.approx(m[m["speed_kmh"] == 60.0]["dlc_f"].mean())
+    with pytest.raises(InputError, match="--by 'spead'"):
+        summarize(swept, by=["spead"], figures=False)
+
+
+def test_missing_results_is_a_clear_error(tmp_path):
+    with pytest.raises(InputError, match="run the sweep first"):
+        summarize(tmp_path)
+
+
+def test_labels_follow_the_thesis_notation():
+    row = {"me_f_kgm": 0.2, "me_r_kgm": 1.2, "runout_f_m": 0.002, "runout_r_m": 0.001}
+    axes = list(row)
+    assert excitation_label(row, axes) == "(me)f,r=0.2,1.2 kg·m; (dR)f,r=2,1 mm"
+    assert excitation_label(dict.fromkeys(row, 0.0), axes) == "balanced and uniform"
