@@ -72,7 +72,7 @@ def compile_times() -> dict[str, float]:
 def kernel_cost(road, tire_model: str, duration_s: float, repeats: int) -> dict[str, float]:
     """Best-of-`repeats` wall time of the bare kernel call for one job (road prepared once)."""
     from truckride_sweep import kernel
-    from truckride_sweep.contact import shadow_max
+    from truckride_sweep.contact import road_tables
     from truckride_sweep.simulate import (
         TIRE_MODELS,
         pack_excitations,
@@ -86,10 +86,10 @@ def kernel_cost(road, tire_model: str, duration_s: float, repeats: int) -> dict[
     span = validate_run(truck, road, speed_kmh=CASE["speed_kmh"], dt_s=CASE["dt_s"],
                         duration_s=duration_s, run_in_s=3.0)
     z = prepare_road(road.elevation_m, road.spacing_m, 20.0)
-    zmax = shadow_max(z, truck.wheel_radius_m, road.spacing_m)
+    aux = road_tables(z, truck.wheel_radius_m, road.spacing_m)
     exc = pack_excitations(truck, {k: v for k, v in CASE.items() if k not in ("speed_kmh",
                                                                                 "dt_s")})
-    args = (z, road.spacing_m, zmax, pack_vehicle(truck), exc, CASE["speed_kmh"] / 3.6,
+    args = (z, road.spacing_m, aux, pack_vehicle(truck), exc, CASE["speed_kmh"] / 3.6,
             span.x0_m, CASE["dt_s"], span.n_steps, 1, TIRE_MODELS[tire_model], np.zeros(8))
     kernel.integrate(*args)
     best = float("inf")

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from truckride_sweep import kernel
-from truckride_sweep.contact import footprint_geometry, shadow_max
+from truckride_sweep.contact import footprint_geometry, road_tables
 from truckride_sweep.errors import InputError
 from truckride_sweep.modes import system_matrices
 from truckride_sweep.road import RoadProfile, load_road
@@ -208,12 +208,12 @@ def test_rk4_fourth_order_on_free_vibration():
     falls by 2^4 = 16 per halving of dt (accepted 12-20)."""
     veh = pack_vehicle(TRUCK)
     z = np.zeros(4001)
-    zm = shadow_max(z, R, 0.05)
+    aux = road_tables(z, R, 0.05)
     y0 = np.zeros(8)
     y0[3] = 0.005
 
     def final_state(dt, n):
-        rec, status, _ = kernel.integrate(z, 0.05, zm, veh, np.zeros(8), 10.0, R, dt, n, n,
+        rec, status, _ = kernel.integrate(z, 0.05, aux, veh, np.zeros(8), 10.0, R, dt, n, n,
                                           kernel.TIRE_POINT, y0)
         assert status == kernel.STATUS_OK
         return rec[kernel.CH_Z:kernel.CH_Z + 8, -1]
@@ -233,10 +233,10 @@ def test_free_vibration_frequency_matches_tangent_stiffness_modes():
 
     veh = pack_vehicle(TRUCK)
     z = np.zeros(int(60 / 0.05) + 1)
-    zm = shadow_max(z, R, 0.05)
+    aux = road_tables(z, R, 0.05)
     y0 = np.zeros(8)
     y0[3] = 0.0005
-    rec, status, _ = kernel.integrate(z, 0.05, zm, veh, np.zeros(8), 5.0, R, 2.5e-4, 8000, 1,
+    rec, status, _ = kernel.integrate(z, 0.05, aux, veh, np.zeros(8), 5.0, R, 2.5e-4, 8000, 1,
                                       kernel.TIRE_FOOTPRINT, y0)
     assert status == kernel.STATUS_OK
     zur = rec[kernel.CH_ZUR]

@@ -50,6 +50,23 @@ def shadow_halfwidth_samples(radius_m: float, spacing_m: float) -> int:
     return int(math.ceil(radius_m / spacing_m)) + 1
 
 
+def road_tables(road_z: np.ndarray, radius_m: float, spacing_m: float) -> np.ndarray:
+    """Per-sample lookup table of the contact search, shape (n, 2), C order.
+
+    Column 0 is `shadow_max`; column 1 is 1 / |segment i|^2 = 1 / (dx^2 + (z[i+1] - z[i])^2),
+    the reciprocal the circle-segment quadratic needs, so that the time loop never divides by
+    it (the last row repeats the previous segment's value and is never used).
+    """
+    z = np.asarray(road_z, dtype=np.float64)
+    out = np.empty((z.size, 2))
+    out[:, 0] = shadow_max(z, radius_m, spacing_m)
+    dz = np.diff(z)
+    inv = 1.0 / (spacing_m * spacing_m + dz * dz)
+    out[:-1, 1] = inv
+    out[-1, 1] = inv[-1]
+    return out
+
+
 def shadow_max(road_z: np.ndarray, radius_m: float, spacing_m: float) -> np.ndarray:
     """Highest road elevation within a shadow-covering window around every sample.
 
@@ -62,8 +79,11 @@ def shadow_max(road_z: np.ndarray, radius_m: float, spacing_m: float) -> np.ndar
 
 
 @njit(nogil=True, cache=True, inline="always")
-def _segment_roots(ax, az, dz_seg, dx, r2):
-    """Roots u1 <= u2 of |A + u D|^2 = R^2 for D = (dx, dz_seg), or NaN when none (2.24)."""
+def _segment_roots(ax, az, dz_seg, dx, r2, inv_a):
+    """Roots u1 <= u2 of |A + u D|^2 = R^2 for D = (dx, dz_seg), or NaN when none (2.24).
+
+    ``inv_a`` is 1 / |D|^2 (from `road_tables`).
+    """
     a = dx * dx + dz_seg * dz_seg
     b = ax * dx + az * dz_seg
     c = ax * ax + az * az - r2
@@ -71,11 +91,11 @@ def _segment_roots(ax, az, dz_seg, dx, r2):
     if disc < 0.0:
         return np.nan, np.nan
     sq = math.sqrt(disc)
-    return (-b - sq) / a, (-b + sq) / a
+    return (-b - sq) * inv_a, (-b + sq) * inv_a
 
 
 @njit(nogil=True, cache=True, inline="always")
-def footprint_contact(road_z, n, dx, zmax, xc, zc, r):
+def footprint_contact(road_z, n, dx, aux, xc, zc, r):
     """Contact chord of a rigid circle on the road polyline (MODEL.md section 3; (2.17)-(2.24)).
 
     Parameters
@@ -86,8 +106,9 @@ def footprint_contact(road_z, n, dx, zmax, xc, zc, r):
         Number of road samples.
     dx : float
         Road spacing, m.
-    zmax : CPointer(float64)
-        `shadow_max` of the road for this radius.
+    aux : CPointer(float64)
+        `road_tables` of the road for this radius (row-major pairs: shadow maximum, inverse
+        squared segment length).
     xc, zc : float
         Wheel centre, m.
     r : float
@@ -103,7 +124,7 @@ def footprint_contact(road_z, n, dx, zmax, xc, zc, r):
     r2 = r * r
     inv_dx = 1.0 / dx
     ic = int(xc * inv_dx)
-    h = zc - zmax[ic]
+    h = zc - aux[2 * ic]
     if h >= r:
         # The circle's lowest point is above every vertex of the shadow, and a segment never
         # rises above its higher end: no contact is possible.
@@ -118,28 +139,35 @@ def footprint_contact(road_z, n, dx, zmax, xc, zc, r):
     if i_hi > n - 2:
         i_hi = n - 2
 
-    # Branch-free scan (the loop exits mispredict less than two searches with early breaks).
-    first = n
-    last = -1
+    first = -1
     for i in range(i_lo, i_hi + 1):
         ex = i * dx - xc
         ez = road_z[i] - zc
-        inside = (ez >= 0.0) | (ex * ex + ez * ez < r2)
-        last = i if inside else last
-        first = i if (inside & (first == n)) else first
+        if ez >= 0.0 or ex * ex + ez * ez < r2:
+            first = i
+            break
+    last = -1
+    if first >= 0:
+        last = first
+        for i in range(i_hi, first, -1):
+            ex = i * dx - xc
+            ez = road_z[i] - zc
+            if ez >= 0.0 or ex * ex + ez * ez < r2:
+                last = i
+                break
     if last >= 0:
         # P1: the segment entering the first inside vertex, lower root.
         ax = (first - 1) * dx - xc
         az = road_z[first - 1] - zc
         dzs = road_z[first] - road_z[first - 1]
-        u1, _ = _segment_roots(ax, az, dzs, dx, r2)
+        u1, _ = _segment_roots(ax, az, dzs, dx, r2, aux[2 * first - 1])
         x1 = ax + u1 * dx
         z1 = az + u1 * dzs
         # P2: the segment leaving the last inside vertex, upper root.
         bx = last * dx - xc
         bz = road_z[last] - zc
         dzs = road_z[last + 1] - road_z[last]
-        _, u2 = _segment_roots(bx, bz, dzs, dx, r2)
+        _, u2 = _segment_roots(bx, bz, dzs, dx, r2, aux[2 * last + 1])
         x2 = bx + u2 * dx
         z2 = bz + u2 * dzs
         return CASE_POINTS, x1, z1, x2, z2
@@ -149,7 +177,7 @@ def footprint_contact(road_z, n, dx, zmax, xc, zc, r):
     ax = ic * dx - xc
     az = road_z[ic] - zc
     dzs = road_z[ic + 1] - road_z[ic]
-    u1, u2 = _segment_roots(ax, az, dzs, dx, r2)
+    u1, u2 = _segment_roots(ax, az, dzs, dx, r2, aux[2 * ic + 1])
     if u1 > 0.0 and u2 < 1.0 and u2 > u1:
         return (
             CASE_SEGMENT,
@@ -193,18 +221,26 @@ def footprint_shape_u(u):
     """(sin a - a cos a) / sin a as a function of u = sin^2 a, 0 <= u <= 1 (2.6).
 
     Taking u (not sin a) lets the caller start the polynomial before the square root of the
-    chord is known; Estrin's scheme keeps the dependency chain a few multiplications deep.
+    chord is known.
     """
     if u <= _SHAPE_U_MAX:
         c = _SHAPE_COEFFS
-        u2 = u * u
-        u4 = u2 * u2
-        u8 = u4 * u4
-        q0 = c[0] + c[1] * u + (c[2] + c[3] * u) * u2
-        q1 = c[4] + c[5] * u + (c[6] + c[7] * u) * u2
-        q2 = c[8] + c[9] * u + (c[10] + c[11] * u) * u2
-        q3 = c[12] + c[13] * u + c[14] * u2
-        return u * (q0 + q1 * u4 + (q2 + q3 * u4) * u8)
+        p = c[14]
+        p = p * u + c[13]
+        p = p * u + c[12]
+        p = p * u + c[11]
+        p = p * u + c[10]
+        p = p * u + c[9]
+        p = p * u + c[8]
+        p = p * u + c[7]
+        p = p * u + c[6]
+        p = p * u + c[5]
+        p = p * u + c[4]
+        p = p * u + c[3]
+        p = p * u + c[2]
+        p = p * u + c[1]
+        p = p * u + c[0]
+        return u * p
     s = math.sqrt(u)
     return 1.0 - math.asin(s) * math.sqrt(1.0 - u) / s
 
@@ -216,11 +252,11 @@ def footprint_shape(sin_a):
 
 
 @njit(nogil=True, cache=True, inline="always")
-def footprint_force(road_z, n, dx, zmax, xc, zc, r, inv_4r2, two_kr_r, c_tire, speed_ms, zu_dot):
+def footprint_force(road_z, n, dx, aux, xc, zc, r, inv_2r, two_kr_r, c_tire, speed_ms, zu_dot):
     """Vertical force of the adaptive foot-print tire (MODEL.md section 3; (2.6), (2.11)-(2.16)).
 
-    ``road_z``, ``n``, ``dx``, ``zmax``, ``xc``, ``zc``, ``r`` as in `footprint_contact`;
-    ``inv_4r2`` = 1 / (4 r^2) and ``two_kr_r`` = 2 K_r r. The chord P1P2 has half-angle alpha,
+    ``road_z``, ``n``, ``dx``, ``aux``, ``xc``, ``zc``, ``r`` as in `footprint_contact`;
+    ``inv_2r`` = 1 / (2 r) and ``two_kr_r`` = 2 K_r r. The chord P1P2 has half-angle alpha,
     sin(alpha) = |P1P2| / (2 r), and inclination gamma; the net force is normal to it:
     F_n = 2 K_r r (sin a - a cos a) - c_t (z_u' cos g - V sin g), F_t = max(F_n, 0) cos g.
 
@@ -231,7 +267,7 @@ def footprint_force(road_z, n, dx, zmax, xc, zc, r, inv_4r2, two_kr_r, c_tire, s
     sin_alpha : float
         sin of the contact half-angle (0 in wheel hop); the patch length is ``2 r sin_alpha``.
     """
-    case, x1, z1, x2, z2 = footprint_contact(road_z, n, dx, zmax, xc, zc, r)
+    case, x1, z1, x2, z2 = footprint_contact(road_z, n, dx, aux, xc, zc, r)
     if case == CASE_NONE:
         return 0.0, 0.0
     cx = x2 - x1
@@ -239,13 +275,15 @@ def footprint_force(road_z, n, dx, zmax, xc, zc, r, inv_4r2, two_kr_r, c_tire, s
     chord2 = cx * cx + cz * cz
     if chord2 <= 0.0:
         return 0.0, 0.0
-    u = chord2 * inv_4r2
+    # The polynomial in u = sin^2(alpha) starts before the square root of the chord is known.
+    u = chord2 * (inv_2r * inv_2r)
     if u > 1.0:
         u = 1.0
-    # The polynomial in u and the square root of the chord are independent: they overlap.
     shape = footprint_shape_u(u)
     chord = math.sqrt(chord2)
-    sin_a = math.sqrt(u)
+    sin_a = chord * inv_2r
+    if sin_a > 1.0:
+        sin_a = 1.0
     inv_chord = 1.0 / chord
     cos_g = cx * inv_chord
     sin_g = cz * inv_chord
@@ -275,9 +313,9 @@ def point_force(road_z, dx, xc, zc, r, k_tire, c_tire, speed_ms, zu_dot):
 
 
 @njit(nogil=True, cache=True)
-def _contact_of_arrays(road_z, dx, zmax, xc, zc, r):
+def _contact_of_arrays(road_z, dx, aux, xc, zc, r):
     return footprint_contact(
-        data_pointer(road_z), road_z.shape[0], dx, data_pointer(zmax), xc, zc, r
+        data_pointer(road_z), road_z.shape[0], dx, data_pointer(aux), xc, zc, r
     )
 
 
@@ -311,8 +349,8 @@ def footprint_geometry(
         raise InputError("spacing_m and radius_m must be positive.")
     if not (radius_m <= center_x_m <= (z.size - 1) * spacing_m - radius_m):
         raise InputError("the wheel's shadow must lie inside the road; move center_x_m.")
-    zmax = shadow_max(z, radius_m, spacing_m)
-    case, x1, z1, x2, z2 = _contact_of_arrays(z, spacing_m, zmax, center_x_m, center_z_m, radius_m)
+    aux = road_tables(z, radius_m, spacing_m)
+    case, x1, z1, x2, z2 = _contact_of_arrays(z, spacing_m, aux, center_x_m, center_z_m, radius_m)
     if case == CASE_NONE:
         return {"case": 0, "x1_m": np.nan, "z1_m": np.nan, "x2_m": np.nan, "z2_m": np.nan,
                 "alpha_rad": 0.0, "gamma_rad": 0.0, "patch_length_m": 0.0}

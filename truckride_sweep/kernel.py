@@ -8,7 +8,7 @@ Layout of the packed parameter vectors (built by `truckride_sweep.simulate`):
 
 ``veh`` (`VEH_*` indices): M, I_y, m_uf, m_ur, k_sf, k_sr, c_sf, c_sr, k_tf, k_tr, c_tf, c_tr,
 l_f, l_r, R_w, delta_s_f, delta_s_r, K_r_f, K_r_r, P_f, P_r, then the reciprocals 1/M, 1/I_y,
-1/m_uf, 1/m_ur, 1/(4 R_w^2) and the foot-print prefactors 2 K_r R_w of each axle (multiplying by a
+1/m_uf, 1/m_ur, 1/(2 R_w) and the foot-print prefactors 2 K_r R_w of each axle (multiplying by a
 stored reciprocal is cheaper than dividing in the time loop).
 
 ``exc`` (`EXC_*` indices): (m e)_f, (m e)_r in kg m; unbalance phases phi_f, phi_r in rad;
@@ -29,7 +29,7 @@ from truckride_sweep.contact import data_pointer, footprint_force, point_force
 (
     VEH_M, VEH_IY, VEH_MUF, VEH_MUR, VEH_KSF, VEH_KSR, VEH_CSF, VEH_CSR, VEH_KTF, VEH_KTR,
     VEH_CTF, VEH_CTR, VEH_LF, VEH_LR, VEH_RW, VEH_DSF, VEH_DSR, VEH_KRF, VEH_KRR, VEH_PF,
-    VEH_PR, VEH_INV_M, VEH_INV_IY, VEH_INV_MUF, VEH_INV_MUR, VEH_INV_4R2, VEH_2KRR_F,
+    VEH_PR, VEH_INV_M, VEH_INV_IY, VEH_INV_MUF, VEH_INV_MUR, VEH_INV_2R, VEH_2KRR_F,
     VEH_2KRR_R,
 ) = range(28)
 N_VEH = 28
@@ -74,7 +74,7 @@ def runout(cos_wt, sin_wt, dr_max, r, cos2p, sin2p):
 
 
 @njit(nogil=True, cache=True, inline="always")
-def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, zmax, speed_ms, x_r,
+def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, aux, speed_ms, x_r,
                 u_f, u_r, dr_f, dr_r, tire_model):
     """Accelerations of the four DOF (MODEL.md section 2; (2.25), (2.26), (2.28), (2.31)).
 
@@ -82,8 +82,8 @@ def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, zmax, 
     ----------
     z, th, zuf, zur, zd, thd, zufd, zurd : float
         State [z, theta, z_uf, z_ur, z', theta', z_uf', z_ur'], from static equilibrium.
-    veh, road_z, zmax : CPointer(float64)
-        `data_pointer` of the packed vehicle, the road and its `shadow_max`.
+    veh, road_z, aux : CPointer(float64)
+        `data_pointer` of the packed vehicle, the road and its `contact.road_tables`.
     n : int
         Number of road samples.
     x_r : float
@@ -108,11 +108,11 @@ def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, zmax, 
     zc_r = r - veh[VEH_DSR] + zur - dr_r
     if tire_model == TIRE_FOOTPRINT:
         ftf, sin_a_f = footprint_force(
-            road_z, n, dx, zmax, x_f, zc_f, r, veh[VEH_INV_4R2], veh[VEH_2KRR_F], veh[VEH_CTF],
+            road_z, n, dx, aux, x_f, zc_f, r, veh[VEH_INV_2R], veh[VEH_2KRR_F], veh[VEH_CTF],
             speed_ms, zufd,
         )
         ftr, sin_a_r = footprint_force(
-            road_z, n, dx, zmax, x_r, zc_r, r, veh[VEH_INV_4R2], veh[VEH_2KRR_R], veh[VEH_CTR],
+            road_z, n, dx, aux, x_r, zc_r, r, veh[VEH_INV_2R], veh[VEH_2KRR_R], veh[VEH_CTR],
             speed_ms, zurd,
         )
     else:
@@ -129,8 +129,8 @@ def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, zmax, 
     return zdd, thdd, zufdd, zurdd, ftf, ftr, sin_a_f, sin_a_r
 
 
-@njit(nogil=True, cache=True)
-def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_every, tire_model,
+@njit(nogil=True, cache=True, fastmath={"contract"})
+def integrate(road_z, dx, aux, veh, exc, speed_ms, x0, dt, n_steps, record_every, tire_model,
               y_init):
     """Fixed-step classical RK4 of the truck on its tires (MODEL.md sections 2-6).
 
@@ -138,7 +138,10 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
     tire (2.1)-(2.24) or the point-contact tire (2.2.1), the unbalance force (2.29)-(2.31) and the
     elliptical run-out (2.32)-(2.39), integrated with classical RK4 (MODEL.md section 6).
 
-    The state lives in scalars, not arrays, so that it stays in registers. The wheel angle omega t
+    The state lives in scalars, not arrays, so that it stays in registers. The loop is compiled
+    with floating-point contraction (fused multiply-add) allowed and no other fast-math
+    licence: results are deterministic on a given machine and agree across machines to
+    rounding. The wheel angle omega t
     enters only through its cosine and sine, which are advanced by exact half-step rotations
     (re-evaluated every `_RESYNC_STEPS` steps), so the time loop calls no trigonometric function;
     stages 2 and 3 share the mid-step excitations, and the end-of-step excitations are reused as
@@ -150,8 +153,8 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
         Prepared road elevations (tapered, starting at 0) at ``x = i * dx``.
     dx : float
         Road spacing, m.
-    zmax : ndarray
-        `truckride_sweep.contact.shadow_max` of ``road_z``.
+    aux : ndarray
+        `truckride_sweep.contact.road_tables` of ``road_z`` for the wheel radius.
     veh, exc : ndarray
         Packed vehicle and excitation parameters (module docstring).
     speed_ms : float
@@ -183,7 +186,7 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
     rec = np.empty((N_CH, n_rec))
     vp = data_pointer(veh)
     zp = data_pointer(road_z)
-    zmp = data_pointer(zmax)
+    ap = data_pointer(aux)
     n = road_z.shape[0]
     z = y_init[0]
     th = y_init[1]
@@ -240,7 +243,7 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
         to_resync -= 1
         a0, a1, a2, a3, ftf, ftr, alf, alr = derivatives(
             z, th, zuf, zur, zd, thd, zufd, zurd,
-            vp, zp, n, dx, zmp, speed_ms, x_r, uf, ur, drf, drr, tire_model,
+            vp, zp, n, dx, ap, speed_ms, x_r, uf, ur, drf, drr, tire_model,
         )
         if to_record == 0:
             to_record = record_every
@@ -287,7 +290,7 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
         b0, b1, b2, b3, _, _, _, _ = derivatives(
             z + half * zd, th + half * thd, zuf + half * zufd, zur + half * zurd,
             v0, v1, v2, v3,
-            vp, zp, n, dx, zmp, speed_ms, x_m, uf_m, ur_m, drf_m, drr_m, tire_model,
+            vp, zp, n, dx, ap, speed_ms, x_m, uf_m, ur_m, drf_m, drr_m, tire_model,
         )
         # Stage 3 at y + dt/2 k2 (k2 = (v0..v3, b0..b3)).
         w0 = zd + half * b0
@@ -297,7 +300,7 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
         c0, c1, c2, c3, _, _, _, _ = derivatives(
             z + half * v0, th + half * v1, zuf + half * v2, zur + half * v3,
             w0, w1, w2, w3,
-            vp, zp, n, dx, zmp, speed_ms, x_m, uf_m, ur_m, drf_m, drr_m, tire_model,
+            vp, zp, n, dx, ap, speed_ms, x_m, uf_m, ur_m, drf_m, drr_m, tire_model,
         )
 
         # End-of-step excitations; they are also the next step's start values.
@@ -317,7 +320,7 @@ def integrate(road_z, dx, zmax, veh, exc, speed_ms, x0, dt, n_steps, record_ever
         d0, d1, d2, d3, _, _, _, _ = derivatives(
             z + dt * w0, th + dt * w1, zuf + dt * w2, zur + dt * w3,
             e0, e1, e2, e3,
-            vp, zp, n, dx, zmp, speed_ms, x_e, uf, ur, drf, drr, tire_model,
+            vp, zp, n, dx, ap, speed_ms, x_e, uf, ur, drf, drr, tire_model,
         )
 
         z += sixth * (zd + 2.0 * (v0 + w0) + e0)

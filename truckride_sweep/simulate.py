@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from truckride_sweep import kernel
-from truckride_sweep.contact import shadow_max
+from truckride_sweep.contact import road_tables
 from truckride_sweep.errors import InputError, SimulationError
 from truckride_sweep.metrics import metric_window
 from truckride_sweep.vehicle import Vehicle, get_preset
@@ -172,7 +172,7 @@ def pack_vehicle(vehicle: Vehicle) -> np.ndarray:
             v.static_deflection_r_m, v.k_radial_f_npmrad, v.k_radial_r_npmrad,
             v.static_load_f_n, v.static_load_r_n,
             1.0 / v.sprung_mass_kg, 1.0 / v.pitch_inertia_kgm2, 1.0 / v.unsprung_mass_f_kg,
-            1.0 / v.unsprung_mass_r_kg, 0.25 / v.wheel_radius_m**2,
+            1.0 / v.unsprung_mass_r_kg, 0.5 / v.wheel_radius_m,
             2.0 * v.k_radial_f_npmrad * v.wheel_radius_m,
             2.0 * v.k_radial_r_npmrad * v.wheel_radius_m,
         ],
@@ -499,11 +499,11 @@ def simulate(
         )
 
     road_z = prepare_road(z, spacing, taper)
-    zmax = shadow_max(road_z, vehicle.wheel_radius_m, spacing)
+    aux = road_tables(road_z, vehicle.wheel_radius_m, spacing)
     veh = pack_vehicle(vehicle)
     speed_ms = float(speed_kmh) / 3.6
     rec, status, step = kernel.integrate(
-        road_z, spacing, zmax, veh, exc, speed_ms, span.x0_m, float(dt_s), span.n_steps,
+        road_z, spacing, aux, veh, exc, speed_ms, span.x0_m, float(dt_s), span.n_steps,
         int(record_every), TIRE_MODELS[tire_model], np.zeros(8),
     )
     if status != kernel.STATUS_OK:
