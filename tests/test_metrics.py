@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 from scipy.stats import norm
 
+from truckride_sweep import iso2631
 from truckride_sweep.errors import InputError
 from truckride_sweep.iso2631 import vibration_dose_value, weight_signal, weighting_magnitude
 from truckride_sweep.metrics import (
@@ -311,3 +312,32 @@ def test_short_window_and_bad_resolution():
         job_psds(**kw, resolution_hz=500.0)
     with pytest.raises(InputError):
         job_psds(**kw, max_frequency_hz=-5.0)
+
+
+@pytest.mark.parametrize("n", [30000, 30001, 4097])
+def test_weighted_rms_by_parseval_matches_time_domain(n):
+    """job_measures takes the We-weighted pitch rms from the weighted spectrum (Parseval); it
+    must equal the rms of the time-domain weighted signal to 1e-12 relative, for even and odd
+    lengths (the DC and Nyquist bins are the special cases)."""
+    rng = np.random.default_rng(n)
+    x = np.cumsum(rng.normal(size=n)) * 1e-3 + rng.normal(size=n)
+    for name in ("We", "Wk"):
+        direct = float(np.sqrt(np.mean(iso2631._weight(name, x, 1000.0) ** 2)))
+        assert iso2631._weighted_rms(name, x, 1000.0) == pytest.approx(direct, rel=1e-12)
+
+
+@pytest.mark.parametrize("n, nperseg", [(30000, 4000), (30001, 4000), (1237, 201), (512, 512)])
+def test_welch_density_matches_scipy(n, nperseg):
+    """The lean Welch estimator equals scipy.signal.welch (Hann, 50 % overlap, constant
+    detrend, density, one-sided) to 1e-12 relative, for even and odd segment lengths."""
+    from scipy.signal import welch
+
+    from truckride_sweep.metrics import welch_density
+
+    rng = np.random.default_rng(n)
+    x = np.vstack([rng.normal(size=n) + 3.0, np.cumsum(rng.normal(size=n))])
+    f_ref, p_ref = welch(x, fs=500.0, window="hann", nperseg=nperseg, noverlap=nperseg // 2,
+                         detrend="constant", scaling="density", axis=-1)
+    f, p = welch_density(np.ascontiguousarray(x), 500.0, nperseg)
+    np.testing.assert_allclose(f, f_ref, rtol=1e-14)
+    np.testing.assert_allclose(p, p_ref, rtol=1e-12, atol=1e-14 * p_ref.max())

@@ -287,6 +287,22 @@ def _weight(name: str, x: np.ndarray, fs: float) -> np.ndarray:
     return np.fft.irfft(spectrum, n)
 
 
+def _weighted_rms(name: str, x: np.ndarray, fs: float) -> float:
+    """rms of `_weight(name, x, fs)` by Parseval's theorem, without the inverse transform.
+
+    irfft keeps only the real part of the DC and (even n) Nyquist bins, so those enter through
+    their real parts; every other bin stands for itself and its conjugate.
+    """
+    n = x.size
+    w = np.fft.rfft(x - x.mean())
+    w *= _bin_response(name, n, fs)
+    p = w.real * w.real + w.imag * w.imag
+    total = 2.0 * float(np.sum(p[1:])) + w[0].real ** 2
+    if n % 2 == 0:
+        total += w[-1].real ** 2 - 2.0 * p[-1]
+    return math.sqrt(total) / n
+
+
 def weighted_rms(name: str, signal, sample_rate_hz: float) -> float:
     """Root mean square of the weighted signal (ISO 2631-1 eq. 1), same unit as `signal`."""
     y = weight_signal(name, signal, sample_rate_hz)

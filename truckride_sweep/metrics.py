@@ -24,7 +24,6 @@ import math
 
 import numpy as np
 import pandas as pd
-from scipy import signal as _sps
 
 from truckride_sweep import iso2631
 from truckride_sweep.errors import InputError
@@ -257,7 +256,6 @@ def job_measures(
     bounce = ch["acc_bounce_ms2"]
     pitch = ch["acc_pitch_rads2"]
     bounce_wk = iso2631._weight("Wk", bounce, fs)
-    pitch_we = iso2631._weight("We", pitch, fs)
     rms_bounce_wk = _rms(bounce_wk)
 
     dlc_f, mean_f, max_f, min_f, crest_f, rsf_f, hop_f = _force_stats(ch["force_f_n"])
@@ -271,7 +269,8 @@ def job_measures(
         "rms_bounce_ms2": _rms(bounce),
         "rms_pitch_rads2": _rms(pitch),
         "rms_bounce_wk_ms2": rms_bounce_wk,
-        "rms_pitch_we_rads2": _rms(pitch_we),
+        # Parseval: the weighted pitch is needed only through its rms.
+        "rms_pitch_we_rads2": iso2631._weighted_rms("We", pitch, fs),
         "force_mean_f_n": mean_f,
         "force_max_f_n": max_f,
         "force_min_f_n": min_f,
@@ -300,6 +299,28 @@ def job_measures(
         out["rms_driver_wk_ms2"] = _rms(driver_wk)
         out["vdv_driver_wk_ms175"] = iso2631._vdv(driver_wk, fs)
     return out
+
+
+def welch_density(x: np.ndarray, fs: float, nperseg: int) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided Welch PSD of each row of `x`: periodic Hann window, 50 % overlap, mean removed
+    per segment, density scaling; the same estimate as ``scipy.signal.welch(x, fs, "hann",
+    nperseg, nperseg // 2)`` (tests check it to 1e-12) without its general-purpose overhead,
+    which costs more than the simulation on a 30 s job.
+    """
+    n = x.shape[-1]
+    step = nperseg - nperseg // 2
+    n_seg = (n - nperseg) // step + 1
+    segs = np.lib.stride_tricks.as_strided(
+        x, shape=(x.shape[0], n_seg, nperseg),
+        strides=(x.strides[0], step * x.strides[1], x.strides[1]), writeable=False,
+    )
+    win = 0.5 - 0.5 * np.cos(2.0 * np.pi * np.arange(nperseg) / nperseg)
+    spec = np.fft.rfft((segs - segs.mean(axis=-1, keepdims=True)) * win, axis=-1)
+    psd = (spec.real**2 + spec.imag**2).mean(axis=1) / (fs * float(np.sum(win * win)))
+    psd[:, 1:] *= 2.0
+    if nperseg % 2 == 0:
+        psd[:, -1] /= 2.0
+    return np.fft.rfftfreq(nperseg, 1.0 / fs), psd
 
 
 def job_psds(
@@ -383,17 +404,7 @@ def job_psds(
         series["driver"] = ch["acc_driver_ms2"]
         series["driver_wk"] = iso2631._weight("Wk", ch["acc_driver_ms2"], fs)
 
-    freq, psd = _sps.welch(
-        np.vstack(list(series.values())),
-        fs=fs,
-        window="hann",
-        nperseg=nperseg,
-        noverlap=nperseg // 2,
-        detrend="constant",
-        return_onesided=True,
-        scaling="density",
-        axis=-1,
-    )
+    freq, psd = welch_density(np.vstack(list(series.values())), fs, nperseg)
     if max_frequency_hz is not None:
         keep = freq <= fmax * (1.0 + 1e-12)
         freq, psd = freq[keep], psd[:, keep]

@@ -8,6 +8,7 @@ one method call away.
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -160,6 +161,39 @@ def prepare_road(elevation_m: np.ndarray, spacing_m: float, taper_m: float) -> n
     return out
 
 
+_PREPARED_LOCK = threading.Lock()
+_PREPARED: dict[tuple, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+_PREPARED_MAX = 16
+
+
+def _prepared_road(
+    z: np.ndarray, spacing_m: float, taper_m: float, radius_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """`prepare_road` and `contact.road_tables` of a profile, cached for read-only arrays.
+
+    A sweep runs many jobs on the same few roads; a read-only elevation array (as held by
+    `RoadProfile`) cannot change, so its prepared form is kept (the cache holds the array
+    itself, so its id cannot be reused while cached).
+    """
+    if z.flags.writeable:
+        road_z = prepare_road(z, spacing_m, taper_m)
+        return road_z, road_tables(road_z, radius_m, spacing_m)
+    key = (id(z), z.size, spacing_m, taper_m, radius_m)
+    with _PREPARED_LOCK:
+        hit = _PREPARED.get(key)
+    if hit is not None and hit[0] is z:
+        return hit[1], hit[2]
+    road_z = prepare_road(z, spacing_m, taper_m)
+    aux = road_tables(road_z, radius_m, spacing_m)
+    road_z.setflags(write=False)
+    aux.setflags(write=False)
+    with _PREPARED_LOCK:
+        if len(_PREPARED) >= _PREPARED_MAX:
+            _PREPARED.pop(next(iter(_PREPARED)))
+        _PREPARED[key] = (z, road_z, aux)
+    return road_z, aux
+
+
 def pack_vehicle(vehicle: Vehicle) -> np.ndarray:
     """Pack a vehicle into the kernel's parameter vector (layout in `truckride_sweep.kernel`)."""
     v = vehicle
@@ -305,11 +339,18 @@ class SimulationResult:
     )
 
     def window(self) -> dict[str, np.ndarray]:
-        """The recorded channels restricted to the metric window (MODEL.md section 6)."""
+        """The recorded channels restricted to the metric window (MODEL.md section 6).
+
+        Keys: the `_CHANNELS` names except the half-angles, plus ``sin_alpha_f``,
+        ``sin_alpha_r``, ``patch_length_f_m`` and ``patch_length_r_m`` (views where possible).
+        """
         s = slice(self.window_start, None)
-        out = {name: getattr(self, name)[s] for name in self._CHANNELS}
-        out["patch_length_f_m"] = self.patch_length_f_m[s]
-        out["patch_length_r_m"] = self.patch_length_r_m[s]
+        out = {name: getattr(self, name)[s] for name in self._CHANNELS if "alpha" not in name}
+        out["sin_alpha_f"] = self.sin_alpha_f[s]
+        out["sin_alpha_r"] = self.sin_alpha_r[s]
+        two_r = 2.0 * self.vehicle.wheel_radius_m
+        out["patch_length_f_m"] = two_r * out["sin_alpha_f"]
+        out["patch_length_r_m"] = two_r * out["sin_alpha_r"]
         return out
 
     def to_pandas(self):
@@ -498,8 +539,7 @@ def simulate(
             f"taper_m = {taper} is longer than the road ({road.length_m:.1f} m); shorten it."
         )
 
-    road_z = prepare_road(z, spacing, taper)
-    aux = road_tables(road_z, vehicle.wheel_radius_m, spacing)
+    road_z, aux = _prepared_road(z, spacing, taper, vehicle.wheel_radius_m)
     veh = pack_vehicle(vehicle)
     speed_ms = float(speed_kmh) / 3.6
     rec, status, step = kernel.integrate(

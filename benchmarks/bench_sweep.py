@@ -1,0 +1,198 @@
+"""End-to-end sweep benchmark (issue 6): jobs per second for 1 and 2 workers, parallel
+efficiency against the single-core kernel, and peak memory against the number of jobs.
+
+- Throughput: 30 s jobs (3 s run-in) of the thesis truck at 80 km/h on the medium road, dt 1 ms,
+  unbalance and run-out on, measures computed and Parquet parts written, through
+  `truckride_sweep.execute.run_sweep` (loky backend). Workers are warmed up first (process start
+  and numba cache load are reported separately), so the figure is the steady state a long sweep
+  sees. Efficiency = jobs/s on N workers / (N x jobs/s of the bare kernel on one core).
+- Memory: peak resident memory of the whole process tree (main process and workers, sampled
+  every 20 ms) of `sweep run` on sweeps of 1,000 and 10,000 short jobs; it must not grow with
+  the number of jobs.
+
+Run ``python benchmarks/bench_sweep.py`` (``--quick`` for a short version).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+JOB_SPEC = """
+name = "bench-{n}"
+[simulation]
+dt_s = 0.001
+duration_s = {duration}
+run_in_s = {run_in}
+[grid]
+speed_kmh = 80
+road = "medium"
+runout_r_m = 0.002
+runout_f_m = 0.001
+unbalance_phase_r_deg = {phases}
+me_f_kgm = 0.4
+me_r_kgm = 0.8
+"""
+
+
+def _spec_text(n: int, duration: float, run_in: float) -> str:
+    phases = "[" + ", ".join(f"{360.0 * i / n:.6f}" for i in range(n)) + "]"
+    return JOB_SPEC.format(n=n, duration=duration, run_in=run_in, phases=phases)
+
+
+def kernel_job_s(duration: float) -> float:
+    """Best wall time of one job's bare kernel call (the single-core reference)."""
+    import numpy as np
+
+    from truckride_sweep import kernel
+    from truckride_sweep.contact import road_tables
+    from truckride_sweep.road import load_road
+    from truckride_sweep.simulate import (
+        TIRE_MODELS,
+        pack_excitations,
+        pack_vehicle,
+        prepare_road,
+        validate_run,
+    )
+    from truckride_sweep.vehicle import get_preset
+
+    truck = get_preset()
+    road = load_road("medium")
+    span = validate_run(truck, road, speed_kmh=80, dt_s=1e-3, duration_s=duration, run_in_s=3.0)
+    z = prepare_road(road.elevation_m, road.spacing_m, 20.0)
+    args = (z, road.spacing_m, road_tables(z, 0.5, road.spacing_m), pack_vehicle(truck),
+            pack_excitations(truck, {"me_f_kgm": 0.4, "me_r_kgm": 0.8, "runout_f_m": 1e-3,
+                                     "runout_r_m": 2e-3}),
+            80 / 3.6, span.x0_m, 1e-3, span.n_steps, 1, TIRE_MODELS["footprint"], np.zeros(8))
+    kernel.integrate(*args)
+    best = float("inf")
+    for _ in range(7):
+        t0 = time.perf_counter()
+        kernel.integrate(*args)
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path) -> dict[str, float]:
+    """Steady-state jobs per second of run_sweep on `n_workers` loky workers."""
+    from truckride_sweep.execute import run_sweep
+    from truckride_sweep.plan import make_plan, parse_spec
+
+    def plan_of(n, tag):
+        spec = parse_spec(_spec_text(n, duration, 3.0), source=f"{tag}.toml", base_dir=tmp)
+        return make_plan(spec)
+
+    t0 = time.perf_counter()
+    run_sweep(plan_of(2 * n_workers, f"warm{n_workers}"), tmp / f"warm-{n_workers}",
+              n_jobs=n_workers, progress=False)
+    warm_s = time.perf_counter() - t0
+    plan = plan_of(n_jobs, f"run{n_workers}")
+    t0 = time.perf_counter()
+    summary = run_sweep(plan, tmp / f"run-{n_workers}", n_jobs=n_workers, progress=False)
+    wall = time.perf_counter() - t0
+    assert summary.n_failed == 0 and summary.n_run == n_jobs
+    return {"workers": n_workers, "jobs": n_jobs, "wall_s": wall, "jobs_per_s": n_jobs / wall,
+            "warmup_s": warm_s}
+
+
+def _tree_rss_bytes(pid: int) -> int:
+    import psutil
+
+    try:
+        proc = psutil.Process(pid)
+        procs = [proc, *proc.children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return 0
+    total = 0
+    for p in procs:
+        try:
+            total += p.memory_info().rss
+        except psutil.NoSuchProcess:
+            pass
+    return total
+
+
+def peak_memory(n_jobs: int, tmp: Path) -> dict[str, float]:
+    """Peak RSS of the `sweep run -j 2` process tree on n_jobs short jobs (0.5 s + 0.5 s)."""
+    spec = tmp / f"mem-{n_jobs}.toml"
+    spec.write_text(_spec_text(n_jobs, 0.5, 0.5).replace(f"bench-{n_jobs}", f"mem-{n_jobs}"))
+    out = tmp / f"mem-{n_jobs}"
+    cmd = [sys.executable, "-m", "truckride_sweep.cli", "run", str(spec), "--out", str(out),
+           "-j", "2", "--no-progress"]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    peak = 0
+    stop = threading.Event()
+
+    def sample():
+        nonlocal peak
+        while not stop.is_set():
+            peak = max(peak, _tree_rss_bytes(proc.pid))
+            time.sleep(0.02)
+
+    th = threading.Thread(target=sample, daemon=True)
+    th.start()
+    _, err = proc.communicate()
+    stop.set()
+    th.join()
+    if proc.returncode != 0:
+        raise RuntimeError(f"sweep run failed: {err}")
+    return {"jobs": n_jobs, "wall_s": time.perf_counter() - t0, "peak_rss_mb": peak / 2**20}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="short version")
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
+    ns = ap.parse_args(argv)
+    from truckride_sweep import __version__
+
+    duration = 30.0
+    n1, n2 = (16, 32) if ns.quick else (60, 120)
+    fig: dict = {"benchmark": "sweep", "version": __version__, "host": platform.node(),
+                 "cores": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+                 "quick": ns.quick, "job": f"{duration:g}+3 s at 80 km/h on medium, dt 1 ms"}
+    fig["kernel_job_s"] = kernel_job_s(duration)
+    kernel_rate = 1.0 / fig["kernel_job_s"]
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        fig["workers_1"] = throughput(1, n1, duration, tmp)
+        fig["workers_2"] = throughput(2, n2, duration, tmp)
+        for key, n in (("workers_1", 1), ("workers_2", 2)):
+            fig[key]["efficiency_vs_kernel"] = fig[key]["jobs_per_s"] / (n * kernel_rate)
+        fig["memory"] = [peak_memory(n, tmp) for n in ((300, 3000) if ns.quick
+                                                      else (1000, 10000))]
+
+    print(f"sweep benchmark: {fig['job']}, measures + Parquet, loky; {fig['cores']} cores")
+    print(f"bare kernel, one core: {fig['kernel_job_s'] * 1e3:.1f} ms/job = "
+          f"{kernel_rate:.1f} jobs/s")
+    print(f"{'workers':>8}{'jobs':>8}{'wall s':>9}{'jobs/s':>9}{'eff. vs N x kernel':>20}"
+          f"{'warm-up s':>11}")
+    for key in ("workers_1", "workers_2"):
+        r = fig[key]
+        print(f"{r['workers']:>8}{r['jobs']:>8}{r['wall_s']:>9.2f}{r['jobs_per_s']:>9.1f}"
+              f"{r['efficiency_vs_kernel']:>20.0%}{r['warmup_s']:>11.2f}")
+    print(f"parallel speed-up 2 vs 1 worker: "
+          f"{fig['workers_2']['jobs_per_s'] / fig['workers_1']['jobs_per_s']:.2f}x")
+    for m in fig["memory"]:
+        print(f"peak RSS of 'sweep run -j 2' on {m['jobs']:>6} short jobs: "
+              f"{m['peak_rss_mb']:7.0f} MB ({m['wall_s']:.1f} s)")
+    ns.out.mkdir(parents=True, exist_ok=True)
+    path = ns.out / f"sweep-{platform.node()}-{time.strftime('%Y%m%d-%H%M%S')}.json"
+    path.write_text(json.dumps(fig, indent=2))
+    print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+    return fig
+
+
+if __name__ == "__main__":
+    main()
