@@ -233,13 +233,12 @@ def plan_cmd(
     """Expand and validate a sweep, write DIR/plan.parquet, print jobs, axes and an estimate."""
     import os
 
-    from truckride_sweep.execute import _plan_metadata, resolve_out_dir
+    from truckride_sweep.execute import resolve_out_dir, write_plan_files
     from truckride_sweep.plan import format_plan
-    from truckride_sweep.results import PLAN_FILE, write_table
 
     plan = _plan_for(spec)
     out_dir = resolve_out_dir(plan.spec.name, out)
-    path = write_table(plan.jobs, out_dir / PLAN_FILE, _plan_metadata(plan))
+    path = write_plan_files(plan, out_dir)
     typer.echo(format_plan(plan, n_workers=jobs if jobs > 0 else (os.cpu_count() or 1)))
     typer.echo(f"plan written to {path}")
 
@@ -291,6 +290,29 @@ def summarize_cmd(
     typer.echo(format_tables(summary))
     typer.echo(f"\n{len(summary.csv_files)} tables and {len(summary.figures)} figures in "
                f"{summary.out_dir}")
+
+
+@app.command("sensitivity")
+@handle_errors
+def sensitivity_cmd(
+    results_dir: Path = typer.Argument(..., help="Results directory of a finished sweep."),
+    measure: str | None = typer.Option(
+        None, help="Comma-separated measures to analyse, e.g. dlc_r,rms_bounce_wk_ms2 [all]."
+    ),
+    figures: bool = typer.Option(True, help="Draw one bar chart per measure."),
+    resamples: int = typer.Option(1000, help="Bootstrap resamples of the intervals."),
+    conf: float = typer.Option(0.95, help="Confidence level of the intervals."),
+    seed: int = typer.Option(0, help="Seed of the bootstrap."),
+) -> None:
+    """Sobol (or Morris) indices of every measure of a design or replicated sweep."""
+    from truckride_sweep.sensitivity import format_indices, sensitivity
+
+    measures = [m.strip() for m in measure.split(",") if m.strip()] if measure else None
+    result = sensitivity(results_dir, measures=measures, figures=figures,
+                         num_resamples=resamples, conf_level=conf, seed=seed)
+    typer.echo(format_indices(result))
+    typer.echo(f"\nindices: {result.out_dir / 'indices.parquet'} (and .csv); "
+               f"{len(result.figures)} figures in {result.out_dir}")
 
 
 

@@ -31,6 +31,7 @@ import pyarrow.parquet as pq
 from truckride_sweep.errors import InputError, SimulationError
 from truckride_sweep.plan import Plan
 from truckride_sweep.results import (
+    DESIGN_FILE,
     METRICS_FILE,
     PARTS_DIR,
     PLAN_FILE,
@@ -80,7 +81,7 @@ def run_job(
 
         result = simulate(
             job_vehicle(job),
-            roads[job["road_sha256"]],
+            job_road(job, roads),
             speed_kmh=job["speed_kmh"],
             dt_s=job["dt_s"],
             duration_s=job["duration_s"],
@@ -122,6 +123,34 @@ def run_job(
         psd_df = psd_df.loc[:, ["channel", "frequency_hz", "psd"]].copy()
         psd_df.insert(0, "job_id", job["job_id"])
     return row, psd_df
+
+
+def job_road(job: dict[str, Any], roads: dict[str, Any]):
+    """The `RoadProfile` of a job: from `roads` by content hash, else regenerated from the
+    job's synthetic road reference ``road_ref`` (cached per process).
+
+    Raises
+    ------
+    SimulationError
+        If a regenerated realization does not have the content hash the plan recorded (a
+        different numpy changed the random numbers): the job would not be the job planned.
+    """
+    sha = job["road_sha256"]
+    if sha in roads:
+        return roads[sha]
+    ref = job.get("road_ref") or ""
+    if not ref:
+        return roads[sha]  # a KeyError: the caller did not pass the job's road
+    from truckride_sweep.plan import road_sha256
+    from truckride_sweep.replicates import realize_road
+
+    profile = realize_road(ref)
+    if road_sha256(profile) != sha:
+        raise SimulationError(
+            f"road realization {ref} regenerates with content hash {road_sha256(profile)}, "
+            f"not the planned {sha}; re-plan the sweep with this installation."
+        )
+    return profile
 
 
 def job_vehicle(job: dict[str, Any]):
@@ -221,7 +250,7 @@ def run_sweep(
             parallel_kwargs, n_workers_used = stack.enter_context(
                 _backend(backend, n_jobs, scheduler, plan.roads))
         parts.mkdir(parents=True, exist_ok=True)
-        write_table(plan.jobs, out / PLAN_FILE, plan_meta)
+        write_plan_files(plan, out, plan_meta)
         if pending:
             b_used = batch_size or default_batch_size(len(pending), n_workers_used)
             batches = [pending[i:i + b_used] for i in range(0, len(pending), b_used)]
@@ -283,6 +312,14 @@ def _backend(backend: str, n_jobs: int, scheduler: str | None, roads: dict[str, 
         # `scatter` ships the roads to every worker once; tasks then refer to them by future.
         stack.enter_context(joblib.parallel_config(backend="dask", scatter=[roads]))
         yield {"n_jobs": -1}, n
+
+
+def write_plan_files(plan: Plan, out: Path, plan_meta: dict[str, Any] | None = None) -> Path:
+    """Write ``plan.parquet`` (and ``design.parquet`` for a design) into `out`."""
+    meta = plan_meta if plan_meta is not None else _plan_metadata(plan)
+    if plan.design is not None:
+        write_table(plan.design, out / DESIGN_FILE, meta)
+    return write_table(plan.jobs, out / PLAN_FILE, meta)
 
 
 def _run_batches(batches, roads, psd, psd_key, parts: Path, parallel_kwargs, progress: bool,

@@ -11,6 +11,19 @@ A sweep spec is a TOML file written by hand (see the README, "Sweeps")::
     me_f_kgm = [0.0, 0.2]
     me_r_kgm = [0.0, 0.4]
 
+    [replicates]            # repeat every grid point with random phases / road realizations
+    n = 20
+    seed = 2026
+    road = true
+    unbalance_phase_f_deg = [0, 90]
+    [design]                # or: a Sobol / Morris / Latin-hypercube sample instead of a grid
+    method = "sobol"
+    n = 256
+    [design.ranges]
+    speed_kmh = [60, 100]
+
+(see `truckride_sweep.replicates` for how the draws are made).
+
 A spec may also ``include = ["other.toml", ...]``: its jobs are then the union of the included
 specs' jobs (and of its own grid, if it has one). Each spec file is a *group*; a job that
 belongs to several groups is run once.
@@ -42,6 +55,19 @@ import pandas as pd
 
 from truckride_sweep import MODEL_VERSION
 from truckride_sweep.errors import InputError
+from truckride_sweep.replicates import (
+    ROAD_FACTOR,
+    DesignSpec,
+    ReplicateSpec,
+    design_matrix,
+    parse_design,
+    parse_replicates,
+    realization_index,
+    realize_road,
+    replicate_draws,
+    road_reference,
+    road_seed,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -91,7 +117,8 @@ _SIMULATION_KINDS = {
     "psd_max_frequency_hz": "positive",
 }
 TIRE_MODELS = ("footprint", "point")
-_TOP_KEYS = ("name", "description", "simulation", "vehicle", "grid", "include")
+_TOP_KEYS = ("name", "description", "simulation", "vehicle", "grid", "include", "replicates",
+             "design")
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 
 #: Column order of the job parameters in plan and results tables.
@@ -105,6 +132,12 @@ PARAM_COLUMNS: tuple[str, ...] = (
     "run_in_s",
     "taper_m",
 )
+
+#: Columns of every job row after the parameters: the replicate index (-1 outside replicates),
+#: the seed of the road realization (-1: the road as given) and the synthetic road reference
+#: (JSON, empty for the road as given). The job id does not hash them: the road's content hash
+#: already tells realizations apart, and the phases drawn are parameters.
+RANDOM_COLUMNS: tuple[str, ...] = ("replicate", "road_seed", "road_ref")
 
 #: Rough cost model of one job, used only for the run-time estimate printed by `sweep plan`:
 #: seconds per RK4 step of the kernel (measured on the 2-core development machine), plus
@@ -131,6 +164,8 @@ class SweepSpec:
     axes: tuple[tuple[tuple[str, ...], tuple[tuple[Any, ...], ...]], ...]
     has_grid: bool
     includes: tuple[SweepSpec, ...] = ()
+    replicates: ReplicateSpec | None = None
+    design: DesignSpec | None = None
 
     @property
     def psd(self) -> bool:
@@ -177,15 +212,21 @@ class Plan:
         ``vehicle_preset``, ``vehicle.<field>`` for every vehicle parameter, and
         ``simulated_s`` (run-in plus resolved window).
     roads : dict
-        `RoadProfile` of every road used, keyed by its content hash (``road_sha256``).
+        `RoadProfile` of every road file used, keyed by its content hash (``road_sha256``).
+        Road realizations are not in it: workers regenerate them from ``road_ref``.
     groups : dict
-        Per group name: description and the axes it sweeps.
+        Per group name: description, the axes it sweeps, its replicates and design.
+    design : pandas.DataFrame or None
+        For specs with a ``[design]``: one row per design point, ``group``, ``design_index``
+        (SALib's row order), ``job_id`` and the sampled value of every factor (the raw value
+        for ``road_realization``). Several points may share a job (identical parameters).
     """
 
     spec: SweepSpec
     jobs: pd.DataFrame
     roads: dict[str, Any]
     groups: dict[str, dict[str, Any]] = field(default_factory=dict)
+    design: pd.DataFrame | None = None
 
     @property
     def n_jobs(self) -> int:
@@ -330,6 +371,45 @@ def parse_spec(
         if name_.startswith("vehicle.") and name_[8:] in overrides:
             raise err(f"{name_} is given both in [vehicle] and in [grid]; give it once.")
 
+    # [replicates] and [design]
+    replicates = None
+    if "replicates" in data:
+        replicates = parse_replicates(data["replicates"], err)
+        for key in replicates.phases:
+            if key in used:
+                raise err(f"{key} is drawn in [replicates] and given in [grid]; give it in one "
+                          "place.")
+    design = None
+    if "design" in data:
+        if replicates is not None:
+            raise err("a spec cannot have both [replicates] and [design]; in a design, make "
+                      "the phases factors in [design.ranges] and the road one with "
+                      "design.road_realizations = 16.")
+        if grid_in is None:
+            raise err("[design] needs a [grid] giving the fixed values (at least road).")
+
+        def design_axis_kind(key: str, where: str) -> str:
+            if key in used:
+                raise err(f"{key} is given both in [grid] and in [design.ranges]; give it once.")
+            if key in sim_in:
+                raise err(f"{key} is given both in [simulation] and in [design.ranges]; give it "
+                          "once.")
+            if key.startswith("vehicle.") and key[8:] in overrides:
+                raise err(f"{key} is given both in [vehicle] and in [design.ranges]; give it "
+                          "once.")
+            try:
+                return _axis_kind(key, vehicle_fields, err)
+            except InputError:
+                raise err(f"unknown axis {where}; valid axes are "
+                          f"{', '.join(a for a in AXES if a not in ('road', 'tire_model'))} "
+                          "and vehicle.<parameter>.") from None
+
+        design = parse_design(data["design"], err, design_axis_kind)
+        multi = [n for names, values in axes if len(values) > 1 for n in names]
+        if multi:
+            raise err(f"grid.{multi[0]} has several values, but a spec with [design] takes "
+                      "fixed values in [grid]; give one value, or move it to [design.ranges].")
+
     # include
     inc_in = data.get("include", [])
     if isinstance(inc_in, str):
@@ -357,6 +437,8 @@ def parse_spec(
         axes=tuple(axes),
         has_grid=has_grid,
         includes=tuple(includes),
+        replicates=replicates,
+        design=design,
     )
 
 
@@ -472,8 +554,9 @@ def expand(spec: SweepSpec) -> list[dict[str, Any]]:
         "taper_m": float(spec.simulation["taper_m"]),
     }
     names = [n for names_, _ in spec.axes for n in names_]
+    sampled = list(spec.design.ranges) if spec.design is not None else []
     for req in ("speed_kmh", "road"):
-        if req not in names:
+        if req not in names and req not in sampled:
             raise InputError(f"{spec.source}: grid.{req} is missing; every sweep must give it "
                              f"(a scalar for a fixed value).")
     for combo in itertools.product(*(values for _, values in spec.axes)):
@@ -485,11 +568,46 @@ def expand(spec: SweepSpec) -> list[dict[str, Any]]:
                     overrides[n[8:]] = v
                 else:
                     job[n] = v
-        job["_vehicle"] = (spec.vehicle_preset, tuple(sorted(overrides.items())))
         job["_road_dir"] = spec.base_dir
         job["_group"] = spec.name
-        jobs.append(job)
+        job["_replicate"] = -1
+        job["_road_seed"] = None
+        if spec.design is not None:
+            jobs.extend(_design_jobs(spec, job, overrides))
+        elif spec.replicates is not None:
+            for r in range(spec.replicates.n):
+                draws = replicate_draws(spec.replicates, r)
+                rjob = {**job, **{k: v for k, v in draws.items() if k != "road_seed"},
+                        "_replicate": r, "_road_seed": draws["road_seed"]}
+                rjob["_vehicle"] = (spec.vehicle_preset, tuple(sorted(overrides.items())))
+                jobs.append(rjob)
+        else:
+            job["_vehicle"] = (spec.vehicle_preset, tuple(sorted(overrides.items())))
+            jobs.append(job)
     return jobs
+
+
+def _design_jobs(spec: SweepSpec, base: dict[str, Any], overrides: dict[str, float]):
+    """One raw job per row of the spec's design matrix (SALib's order)."""
+    design = spec.design
+    x = design_matrix(design)
+    factors = design.factors()
+    out = []
+    for i, row in enumerate(x):
+        job = dict(base)
+        ov = dict(overrides)
+        for name, value in zip(factors, row.tolist(), strict=True):
+            if name == ROAD_FACTOR:
+                k = realization_index(value, design.road_realizations)
+                job["_road_seed"] = road_seed(design.seed, k)
+            elif name.startswith("vehicle."):
+                ov[name[8:]] = float(value)
+            else:
+                job[name] = float(value)
+        job["_vehicle"] = (spec.vehicle_preset, tuple(sorted(ov.items())))
+        job["_design"] = (i, dict(zip(factors, row.tolist(), strict=True)))
+        out.append(job)
+    return out
 
 
 def make_plan(spec: SweepSpec, *, check_runs: bool = True) -> Plan:
@@ -515,6 +633,7 @@ def make_plan(spec: SweepSpec, *, check_runs: bool = True) -> Plan:
     spans: dict[tuple, Any] = {}
     rows: dict[str, dict[str, Any]] = {}
     group_members: dict[str, list[str]] = {}
+    design_rows: list[dict[str, Any]] = []
     fields = parameter_names()
     for job in raw:
         vkey = job.pop("_vehicle")
@@ -528,14 +647,27 @@ def make_plan(spec: SweepSpec, *, check_runs: bool = True) -> Plan:
         vehicle = vehicles[vkey]
         road_dir = job.pop("_road_dir")
         group = job.pop("_group")
-        ref = (job["road"], str(road_dir))
+        replicate = job.pop("_replicate")
+        seed = job.pop("_road_seed")
+        design_point = job.pop("_design", None)
+        ref = (job["road"], str(road_dir), seed)
         if ref not in roads_by_ref:
-            profile = _load_road(job["road"], road_dir, spec.source)
-            sha = road_sha256(profile)
-            roads_by_ref[ref] = (sha, profile)
-            roads.setdefault(sha, profile)
-        sha, profile = roads_by_ref[ref]
+            if seed is None:
+                profile = _load_road(job["road"], road_dir, spec.source)
+                road_ref = ""
+                roads.setdefault(road_sha256(profile), profile)
+            else:
+                try:
+                    road_ref = road_reference(job["road"], seed)
+                except InputError as exc:
+                    raise InputError(f"{spec.source}: {exc}") from None
+                profile = realize_road(road_ref)
+            roads_by_ref[ref] = (road_sha256(profile), profile, road_ref)
+        sha, profile, road_ref = roads_by_ref[ref]
         row = {k: job[k] for k in PARAM_COLUMNS}
+        row["replicate"] = int(replicate)
+        row["road_seed"] = -1 if seed is None else int(seed)
+        row["road_ref"] = road_ref
         row["road_sha256"] = sha
         row["vehicle_preset"] = vkey[0]
         for f in fields:
@@ -551,11 +683,17 @@ def make_plan(spec: SweepSpec, *, check_runs: bool = True) -> Plan:
         if group not in rows[jid]["groups"]:
             rows[jid]["groups"].append(group)
         group_members.setdefault(group, []).append(jid)
+        if design_point is not None:
+            design_rows.append({"group": group, "design_index": design_point[0], "job_id": jid,
+                                **design_point[1]})
     for r in rows.values():
         r["groups"] = ",".join(r["groups"])
     df = pd.DataFrame(list(rows.values()))
     df["duration_s"] = df["duration_s"].astype("float64")
-    return Plan(spec=spec, jobs=df, roads=roads, groups=_group_info(spec))
+    df["replicate"] = df["replicate"].astype("int64")
+    df["road_seed"] = df["road_seed"].astype("int64")
+    design = pd.DataFrame(design_rows) if design_rows else None
+    return Plan(spec=spec, jobs=df, roads=roads, groups=_group_info(spec), design=design)
 
 
 def _group_info(spec: SweepSpec) -> dict[str, dict[str, Any]]:
@@ -572,6 +710,8 @@ def _group_info(spec: SweepSpec) -> dict[str, dict[str, Any]]:
             "axes": spec.varying_axes(),
             "zips": [list(n) for n, _ in spec.axes if len(n) > 1],
             "source": spec.source,
+            "replicates": None if spec.replicates is None else spec.replicates.to_dict(),
+            "design": None if spec.design is None else spec.design.to_dict(),
         }
     return out
 
@@ -675,6 +815,33 @@ def format_plan(plan: Plan, n_workers: int = 1) -> str:
         values = pd.unique(plan.jobs[col])
         shown = ", ".join(_fmt(v) for v in values[:12]) + (" ..." if len(values) > 12 else "")
         lines.append(f"  {axis} ({len(values)}): {shown}")
+    if not plan.axes():
+        lines[-1] = "axes: (none)"
+    rep_lines, des_lines = [], []
+    for gname, g in plan.groups.items():
+        prefix = f"  {gname}: " if len(plan.groups) > 1 else "  "
+        rep = g.get("replicates")
+        if rep:
+            drawn = ", ".join((["road realization"] if rep["road"] else [])
+                              + [f"{k} in [{lo:g}, {hi:g}]"
+                                 for k, (lo, hi) in rep["phases"].items()])
+            rep_lines.append(f"{prefix}{rep['n']} per grid point, seed {rep['seed']}; "
+                             f"random: {drawn or 'nothing'} (the same draws at every grid "
+                             "point)")
+        des = g.get("design")
+        if des:
+            n_distinct = (plan.design[plan.design["group"] == gname]["job_id"].nunique()
+                          if plan.design is not None else 0)
+            factors = [f"{k} [{lo:g}, {hi:g}]" for k, (lo, hi) in des["ranges"].items()]
+            if des["road_realizations"]:
+                factors.append(f"road_realization (1 of {des['road_realizations']})")
+            des_lines.append(f"{prefix}{des['method']}, n = {des['n']}, seed {des['seed']}: "
+                             f"{des['n_points']} points ({n_distinct} distinct jobs) over "
+                             f"{len(factors)} factors: {', '.join(factors)}")
+    if rep_lines:
+        lines.extend(["replicates:", *rep_lines])
+    if des_lines:
+        lines.extend(["design:", *des_lines])
     est = plan.estimate_runtime_s(n_workers)
     lines.append(f"estimated run time: {_fmt_duration(est)} on {n_workers} worker(s) "
                  "(rough; excludes start-up and compilation)")

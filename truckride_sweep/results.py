@@ -7,7 +7,10 @@ A results directory holds
   stored) ``psd-<n>.parquet``, written as batches finish; they make a sweep resumable;
 - ``metrics.parquet``: one row per job, the plan's columns plus ``status``, ``error`` and every
   measure (written when every job is done);
-- ``psd.parquet``: ``job_id``, ``channel``, ``frequency_hz``, ``psd`` (when asked for).
+- ``psd.parquet``: ``job_id``, ``channel``, ``frequency_hz``, ``psd`` (when asked for);
+- ``design.parquet`` (sweeps with a ``[design]``): one row per design point in SALib's order,
+  ``group``, ``design_index``, ``job_id`` and the sampled factor values;
+- ``sensitivity/``: the indices written by ``sweep sensitivity`` (Parquet, CSV, figures).
 
 Run metadata (package and model version, spec text, host, timings) is stored as JSON under the
 key ``truckride_sweep`` of each file's Parquet schema metadata; `read_metadata` returns it.
@@ -32,6 +35,7 @@ METADATA_KEY = b"truckride_sweep"
 PLAN_FILE = "plan.parquet"
 METRICS_FILE = "metrics.parquet"
 PSD_FILE = "psd.parquet"
+DESIGN_FILE = "design.parquet"
 PARTS_DIR = "parts"
 
 
@@ -107,6 +111,12 @@ def read_metrics(path: str | Path) -> pd.DataFrame:
 def read_plan(path: str | Path) -> pd.DataFrame:
     """Plan table of a sweep (a results directory or the ``plan.parquet`` file)."""
     return pq.read_table(_resolve(path, PLAN_FILE)).to_pandas()
+
+
+def read_design(path: str | Path) -> pd.DataFrame | None:
+    """Design table of a sweep (a results directory or the file); None if it has no design."""
+    p = _resolve(path, DESIGN_FILE)
+    return pq.read_table(p).to_pandas() if p.is_file() else None
 
 
 def read_psd(path: str | Path, job_ids: list[str] | None = None) -> pd.DataFrame:

@@ -12,6 +12,28 @@ For every group of the sweep (one per spec file, see `truckride_sweep.plan`) `su
   excitation set (or per phase), with the wheel and twice-wheel frequencies marked, when the
   sweep stored PSDs.
 
+For a *replicated* group (a spec with ``[replicates]``, see `truckride_sweep.replicates`) the
+replicates of a grid point are samples of its measures, and `summarize` writes instead
+
+- ``summary/<group>.csv``: every job (with its ``replicate`` index);
+- ``summary/<group>_stats.csv``: per grid point, the number of replicates and, for every key
+  measure, the mean, the standard deviation and a 95 % confidence interval of the mean
+  (Student t: mean +- t(0.975, n - 1) s / sqrt(n); `replicate_stats`);
+- ``summary/<group>_change_pct.csv``: the percent change against the baseline *of the same
+  replicate* (same road sample and phases), with its mean and interval over replicates;
+- ``summary/<group>_comparisons.csv``: every thesis-style comparison between two levels of one
+  axis at fixed other axes ("DLC at 100 km/h against DLC at 80 km/h", `compare_levels`): both
+  means and intervals, ``ci_overlap`` (the two intervals overlap: the flag the thesis's
+  single-sample reading would miss), and the paired difference over replicates with its
+  interval and ``verdict`` ``increase`` / ``decrease`` / ``inconclusive``. The replicates of
+  a spec share their random draws across grid points, so the paired interval is the sharper
+  test; the overlap flag is the conservative one;
+- bar figures of the means with their intervals as error bars (no PSD figures).
+
+A *design* group (``[design]``) gets ``summary/<group>_distribution.csv`` (mean, sd, interval
+of the mean and 5/50/95 % quantiles of every key measure over the design); its sensitivity
+indices come from ``sweep sensitivity`` (`truckride_sweep.sensitivity`).
+
 Figures use matplotlib's Agg backend (no display needed).
 """
 
@@ -64,6 +86,10 @@ PHASE_AXES = ("unbalance_phase_f_deg", "unbalance_phase_r_deg", "runout_phase_f_
 BASELINE_LABEL = "balanced and uniform"
 
 
+#: Confidence level of every interval of a replicated summary.
+CONF_LEVEL = 0.95
+
+
 @dataclass
 class Summary:
     """What `summarize` produced."""
@@ -72,6 +98,9 @@ class Summary:
     tables: dict[str, pd.DataFrame] = field(default_factory=dict)
     figures: list[Path] = field(default_factory=list)
     csv_files: list[Path] = field(default_factory=list)
+    #: Tables listed by name only in the terminal output (long; read the CSV).
+    quiet: set[str] = field(default_factory=set)
+    notes: list[str] = field(default_factory=list)
 
 
 def summarize(
@@ -136,14 +165,49 @@ def summarize(
         if not df.empty:
             axes = [a for a in ginfo.get("axes", []) if a in df.columns]
             work.append((gname, df.reset_index(drop=True), axes))
+    tasks = []
+    psd = psd_path if psd_path.is_file() else None
     for gname, df, axes in work:
-        _save(summary, gname, df[["job_id", *axes, *measures]])
-        change = change_vs_baseline(df, axes, measures)
-        if change is not None:
-            _save(summary, f"{gname}_change_pct", change)
+        ginfo = groups[gname]
+        if ginfo.get("design"):
+            factors = [f for f in ginfo["design"]["ranges"] if f in df.columns]
+            _save(summary, gname, df[["job_id", *factors, *measures]])
+            summary.quiet.add(gname)
+            _save(summary, f"{gname}_distribution", distribution_stats(df, measures))
+            summary.notes.append(f"{gname}: a {ginfo['design']['method']} design; run "
+                                 f"`sweep sensitivity {rdir}` for its sensitivity indices.")
+        elif ginfo.get("replicates") and "replicate" in df.columns:
+            _save(summary, gname, df[["job_id", *axes, "replicate", *measures]])
+            summary.quiet.add(gname)
+            stats = replicate_stats(df, axes, measures)
+            _save(summary, f"{gname}_stats", stats)
+            change = change_vs_baseline(df, [*axes, "replicate"], measures)
+            if change is not None:
+                pct = [f"{m}_pct" for m in measures]
+                _save(summary, f"{gname}_change_pct", replicate_stats(change, axes, pct))
+                summary.quiet.add(f"{gname}_change_pct")
+            factors = _crossed_factors(axes, ginfo.get("zips", []))
+            comp = compare_levels(df, factors, measures)
+            _save(summary, f"{gname}_comparisons", comp)
+            summary.quiet.add(f"{gname}_comparisons")
+            if len(comp):
+                n_over = int(comp["ci_overlap"].sum())
+                n_incon = int((comp["verdict"] == "inconclusive").sum())
+                summary.notes.append(
+                    f"{gname}: {len(comp)} comparisons between levels of one axis; the 95 % "
+                    f"intervals of the two means overlap in {n_over}; the paired difference "
+                    f"over replicates is inconclusive in {n_incon} (see "
+                    f"{_slug(gname)}_comparisons.csv).")
+            if axes:
+                tasks.append((stats, gname, axes, out, None))
+        else:
+            _save(summary, gname, df[["job_id", *axes, *measures]])
+            change = change_vs_baseline(df, axes, measures)
+            if change is not None:
+                _save(summary, f"{gname}_change_pct", change)
+            if axes:
+                tasks.append((df, gname, axes, out, psd))
     if figures:
-        psd = psd_path if psd_path.is_file() else None
-        tasks = [(df, gname, axes, out, psd) for gname, df, axes in work if axes]
         if n_jobs == 1 or len(tasks) < 2:
             results = [_group_figures(*t) for t in tasks]
         else:
@@ -175,15 +239,173 @@ def _save(summary: Summary, name: str, table: pd.DataFrame) -> None:
 
 
 def format_tables(summary: Summary, max_rows: int = 60) -> str:
-    """The summary's tables as plain text for the terminal."""
+    """The summary's tables as plain text for the terminal.
+
+    Tables of replicate statistics are shown as ``mean ± half-width of the 95 % interval``.
+    """
     chunks = []
     with pd.option_context("display.width", 200, "display.max_columns", 30,
                            "display.float_format", lambda v: f"{v:.4g}"):
         for name, t in summary.tables.items():
+            if name in summary.quiet:
+                chunks.append(f"== {name} ({len(t)} rows): {_slug(name)}.csv")
+                continue
             shown = t.drop(columns=["job_id"], errors="ignore")
+            if any(c.endswith("_ci_high") for c in shown.columns):
+                shown = _compact_stats(shown)
             chunks.append(f"== {name} ({len(t)} rows)\n"
                           + shown.head(max_rows).to_string(index=False))
+    chunks.extend(summary.notes)
     return "\n\n".join(chunks)
+
+
+def _compact_stats(t: pd.DataFrame) -> pd.DataFrame:
+    measures = [c[:-5] for c in t.columns if c.endswith("_mean")]
+    keep = [c for c in t.columns
+            if not any(c.startswith(f"{m}_") or c == m for m in measures)]
+    out = t[keep].copy()
+    for m in measures:
+        half = (t[f"{m}_ci_high"] - t[f"{m}_ci_low"]) / 2.0
+        out[m] = [f"{a:.4g} ± {h:.2g}" for a, h in zip(t[f"{m}_mean"], half, strict=True)]
+    return out
+
+
+# --------------------------------------------------------------------------- replicates
+def t_interval(values: np.ndarray, conf: float = CONF_LEVEL) -> tuple[float, float, float]:
+    """Mean and Student-t confidence interval of the mean of `values` (NaNs ignored).
+
+    Returns (mean, low, high); the interval is NaN for fewer than two values.
+    """
+    from scipy import stats
+
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return (math.nan, math.nan, math.nan)
+    mean = float(v.mean())
+    if v.size < 2:
+        return (mean, math.nan, math.nan)
+    half = float(stats.t.ppf(0.5 + conf / 2.0, v.size - 1) * v.std(ddof=1) / math.sqrt(v.size))
+    return (mean, mean - half, mean + half)
+
+
+def replicate_stats(df: pd.DataFrame, by: list[str], measures: list[str],
+                    conf: float = CONF_LEVEL) -> pd.DataFrame:
+    """Per value of the `by` columns: ``n_replicates`` and, per measure, ``<m>_mean``,
+    ``<m>_sd`` (n - 1 in the denominator), ``<m>_ci_low`` and ``<m>_ci_high``.
+
+    The interval is the Student-t interval of the mean, mean +- t(1/2 + conf/2, n - 1) s /
+    sqrt(n): exact for normally distributed replicates, and close for others once n is
+    moderate (central limit theorem). Missing values (failed jobs) are left out.
+    """
+    from scipy import stats
+
+    keys = list(by)
+    grouped = df.groupby(keys, sort=False, dropna=False) if keys else None
+    out = (grouped.size().rename("n_replicates").reset_index() if keys
+           else pd.DataFrame({"n_replicates": [len(df)]}))
+    for m in measures:
+        col = pd.to_numeric(df[m], errors="coerce")
+        g = col.groupby([df[k] for k in keys], sort=False, dropna=False) if keys else None
+        if keys:
+            mean, sd, n = g.mean().to_numpy(), g.std(ddof=1).to_numpy(), g.count().to_numpy()
+        else:
+            mean = np.array([col.mean()])
+            sd = np.array([col.std(ddof=1)])
+            n = np.array([col.count()])
+        with np.errstate(invalid="ignore", divide="ignore"):
+            tq = np.where(n >= 2, stats.t.ppf(0.5 + conf / 2.0, np.maximum(n - 1, 1)), np.nan)
+            half = tq * sd / np.sqrt(n)
+        out[f"{m}_mean"] = mean
+        out[f"{m}_sd"] = sd
+        out[f"{m}_ci_low"] = mean - half
+        out[f"{m}_ci_high"] = mean + half
+    return out
+
+
+def distribution_stats(df: pd.DataFrame, measures: list[str],
+                       conf: float = CONF_LEVEL) -> pd.DataFrame:
+    """One row per measure: n, mean, sd, interval of the mean, 5 / 50 / 95 % quantiles."""
+    rows = []
+    for m in measures:
+        v = pd.to_numeric(df[m], errors="coerce").dropna().to_numpy(dtype=float)
+        mean, lo, hi = t_interval(v, conf)
+        q = np.quantile(v, [0.05, 0.5, 0.95]) if v.size else [math.nan] * 3
+        rows.append({"measure": m, "n": int(v.size), "mean": mean,
+                     "sd": float(v.std(ddof=1)) if v.size > 1 else math.nan,
+                     "ci_low": lo, "ci_high": hi, "p05": q[0], "p50": q[1], "p95": q[2]})
+    return pd.DataFrame(rows)
+
+
+def _crossed_factors(axes: list[str], zips: list[list[str]]) -> list[tuple[str, ...]]:
+    """The group's axes as crossed factors: a zip group is one factor."""
+    out: list[tuple[str, ...]] = []
+    for a in axes:
+        z = next((tuple(n for n in zz if n in axes) for zz in zips if a in zz), (a,))
+        if z not in out:
+            out.append(z)
+    return out
+
+
+def compare_levels(df: pd.DataFrame, factors: list[tuple[str, ...]], measures: list[str],
+                   conf: float = CONF_LEVEL) -> pd.DataFrame:
+    """Every comparison between two levels of one factor, the other factors held fixed.
+
+    For factor levels a and b (a before b in the spec's order) in a context (values of the
+    other factors), and each measure: the means and t-intervals at a and at b,
+    ``ci_overlap``, and the paired difference b - a over the replicates present at both
+    (``diff_mean``, ``diff_ci_low``, ``diff_ci_high``). ``verdict`` is ``increase`` or
+    ``decrease`` when the paired interval excludes zero, else ``inconclusive``.
+    """
+    rows = []
+    names = [n for f in factors for n in f]
+    for f in factors:
+        others = [n for n in names if n not in f]
+        levels = list(dict.fromkeys(map(tuple, df[list(f)].itertuples(index=False))))
+        if len(levels) < 2:
+            continue
+        contexts = (list(dict.fromkeys(map(tuple, df[others].itertuples(index=False))))
+                    if others else [()])
+        for ctx in contexts:
+            sel = df
+            for n, v in zip(others, ctx, strict=True):
+                sel = sel[sel[n] == v]
+            by_level = {}
+            for lv in levels:
+                part = sel
+                for n, v in zip(f, lv, strict=True):
+                    part = part[part[n] == v]
+                by_level[lv] = part.set_index("replicate")
+            ctx_label = ", ".join(f"{n}={_fmt_x(n, v)}" for n, v in zip(others, ctx,
+                                                                          strict=True))
+            for i, a in enumerate(levels):
+                for b in levels[i + 1:]:
+                    pa, pb = by_level[a], by_level[b]
+                    if pa.empty or pb.empty:
+                        continue
+                    common = pa.index.intersection(pb.index)
+                    for m in measures:
+                        ma, la, ha = t_interval(pa[m].to_numpy(dtype=float), conf)
+                        mb, lb, hb = t_interval(pb[m].to_numpy(dtype=float), conf)
+                        d = (pb.loc[common, m].to_numpy(dtype=float)
+                             - pa.loc[common, m].to_numpy(dtype=float))
+                        dm, dl, dh = t_interval(d, conf)
+                        verdict = ("increase" if dl > 0 else "decrease" if dh < 0
+                                   else "inconclusive")
+                        rows.append({
+                            "measure": m, "axis": "+".join(f), "context": ctx_label,
+                            "level_a": _level_label(f, a), "level_b": _level_label(f, b),
+                            "mean_a": ma, "ci_a_low": la, "ci_a_high": ha,
+                            "mean_b": mb, "ci_b_low": lb, "ci_b_high": hb,
+                            "ci_overlap": bool(not (ha < lb or hb < la)),
+                            "n_pairs": int(np.isfinite(d).sum()), "diff_mean": dm,
+                            "diff_ci_low": dl, "diff_ci_high": dh, "verdict": verdict,
+                        })
+    return pd.DataFrame(rows)
+
+
+def _level_label(names: tuple[str, ...], values: tuple[Any, ...]) -> str:
+    return ", ".join(_fmt_x(n, v) for n, v in zip(names, values, strict=True))
 
 
 # --------------------------------------------------------------------------- baseline
@@ -279,23 +501,31 @@ def _bar_figures(df: pd.DataFrame, gname: str, axes: list[str], out: Path) -> li
     width = 0.8 / max(1, len(series))
     paths = []
     for fname, (pair, titles) in FIGURES.items():
-        if not all(m in df.columns for m in pair):
+        if not all(m in df.columns or f"{m}_mean" in df.columns for m in pair):
             continue
         fig, axs = plt.subplots(1, 2, figsize=(11, 4.6))
         fig.subplots_adjust(left=0.07, right=0.98, bottom=0.13, top=0.86, wspace=0.22)
         for ax, m, title in zip(axs, pair, titles, strict=True):
             for k, s in enumerate(series):
-                sub = df[df["_series"] == s].set_index(x)[m]
-                sub = sub[~sub.index.duplicated()]
-                vals = [float(sub.get(v, np.nan)) for v in xs]
+                rows = df[df["_series"] == s].set_index(x)
+                rows = rows[~rows.index.duplicated()]
+                col = f"{m}_mean" if f"{m}_mean" in rows.columns else m
+                vals = [float(rows[col].get(v, np.nan)) for v in xs]
+                yerr = None
+                if f"{m}_ci_low" in rows.columns:  # replicated: 95 % interval of the mean
+                    lo = [float(rows[f"{m}_ci_low"].get(v, np.nan)) for v in xs]
+                    hi = [float(rows[f"{m}_ci_high"].get(v, np.nan)) for v in xs]
+                    yerr = np.abs(np.array([np.subtract(vals, lo), np.subtract(hi, vals)]))
                 ax.bar(np.arange(len(xs)) + (k - (len(series) - 1) / 2) * width, vals, width,
-                       label=s)
+                       label=s, yerr=yerr, capsize=2 if yerr is not None else 0)
             ax.set_xticks(np.arange(len(xs)), [_fmt_x(x, v) for v in xs])
             ax.set_xlabel(_axis_title(x))
             ax.set_title(title)
             ax.grid(axis="y", alpha=0.3)
         axs[0].legend(fontsize=7, loc="upper left")
-        fig.suptitle(f"{gname}: {titles[0].split(',')[0]} against {_axis_title(x)}")
+        reps = (f" (mean and 95 % interval over {int(df['n_replicates'].max())} replicates)"
+                if "n_replicates" in df.columns else "")
+        fig.suptitle(f"{gname}: {titles[0].split(',')[0]} against {_axis_title(x)}{reps}")
         path = out / f"{_slug(gname)}_{fname}.png"
         fig.savefig(path, dpi=90)
         plt.close(fig)
