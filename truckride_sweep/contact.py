@@ -131,8 +131,14 @@ def footprint_contact(road_z, n, dx, aux, xc, zc, r):
         return CASE_NONE, 0.0, 0.0, 0.0, 0.0
     # Beyond |x - xc| = reach the lower arc is above the highest vertex of the shadow, so no
     # vertex out there can be inside; scanning only [xc - reach, xc + reach] is exact.
-    reach = math.sqrt(r2 - h * h) if h > 0.0 else r
-    i_lo = int(math.ceil((xc - reach) * inv_dx))
+    # sqrt(a) <= (a + c^2) / (2 c) for any c > 0: an upper bound of the reach without a square
+    # root on the critical path; c = 0.3 r is a typical contact half-length, where it is tight.
+    reach = (r2 - h * h + 0.09 * r2) * (1.0 / (0.6 * r)) if h > 0.0 else r
+    if reach > r:
+        reach = r
+    # floor + 1 rather than ceil: a vertex exactly at reach is on the arc's level with the
+    # shadow maximum and cannot be inside.
+    i_lo = int((xc - reach) * inv_dx) + 1
     i_hi = int((xc + reach) * inv_dx)
     if i_lo < 1:
         i_lo = 1
@@ -146,15 +152,14 @@ def footprint_contact(road_z, n, dx, aux, xc, zc, r):
         if ez >= 0.0 or ex * ex + ez * ez < r2:
             first = i
             break
+    # Independent of the forward scan, so that both run at once.
     last = -1
-    if first >= 0:
-        last = first
-        for i in range(i_hi, first, -1):
-            ex = i * dx - xc
-            ez = road_z[i] - zc
-            if ez >= 0.0 or ex * ex + ez * ez < r2:
-                last = i
-                break
+    for i in range(i_hi, i_lo - 1, -1):
+        ex = i * dx - xc
+        ez = road_z[i] - zc
+        if ez >= 0.0 or ex * ex + ez * ez < r2:
+            last = i
+            break
     if last >= 0:
         # P1: the segment entering the first inside vertex, lower root.
         ax = (first - 1) * dx - xc
@@ -252,11 +257,11 @@ def footprint_shape(sin_a):
 
 
 @njit(nogil=True, cache=True, inline="always")
-def footprint_force(road_z, n, dx, aux, xc, zc, r, inv_2r, two_kr_r, c_tire, speed_ms, zu_dot):
+def footprint_force(road_z, n, dx, aux, xc, zc, r, inv_2r, k_radial, c_tire, speed_ms, zu_dot):
     """Vertical force of the adaptive foot-print tire (MODEL.md section 3; (2.6), (2.11)-(2.16)).
 
     ``road_z``, ``n``, ``dx``, ``aux``, ``xc``, ``zc``, ``r`` as in `footprint_contact`;
-    ``inv_2r`` = 1 / (2 r) and ``two_kr_r`` = 2 K_r r. The chord P1P2 has half-angle alpha,
+    ``inv_2r`` = 1 / (2 r) and ``k_radial`` = K_r. The chord P1P2 has half-angle alpha,
     sin(alpha) = |P1P2| / (2 r), and inclination gamma; the net force is normal to it:
     F_n = 2 K_r r (sin a - a cos a) - c_t (z_u' cos g - V sin g), F_t = max(F_n, 0) cos g.
 
@@ -275,23 +280,18 @@ def footprint_force(road_z, n, dx, aux, xc, zc, r, inv_2r, two_kr_r, c_tire, spe
     chord2 = cx * cx + cz * cz
     if chord2 <= 0.0:
         return 0.0, 0.0
-    # The polynomial in u = sin^2(alpha) starts before the square root of the chord is known.
     u = chord2 * (inv_2r * inv_2r)
     if u > 1.0:
         u = 1.0
-    shape = footprint_shape_u(u)
-    chord = math.sqrt(chord2)
-    sin_a = chord * inv_2r
-    if sin_a > 1.0:
-        sin_a = 1.0
-    inv_chord = 1.0 / chord
-    cos_g = cx * inv_chord
-    sin_g = cz * inv_chord
-    # Damping acts on the normal relative velocity at the patch mid-point (2.13).
-    fn = two_kr_r * sin_a * shape - c_tire * (zu_dot * cos_g - speed_ms * sin_g)
-    if fn <= 0.0:
+    # F_t = F_n cos(gamma) with sin(alpha) = |P1P2| / (2 r) and cos(gamma) = cx / |P1P2|: the
+    # chord length cancels from the stiffness term and enters the damping term squared, so no
+    # square root or division by it is on the critical path.
+    ft = cx * (k_radial * footprint_shape_u(u)
+               - c_tire * (zu_dot * cx - speed_ms * cz) / chord2)
+    sin_a = math.sqrt(u)
+    if ft <= 0.0:
         return 0.0, sin_a
-    return fn * cos_g, sin_a
+    return ft, sin_a
 
 
 @njit(nogil=True, cache=True, inline="always")

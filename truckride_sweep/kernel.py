@@ -8,8 +8,8 @@ Layout of the packed parameter vectors (built by `truckride_sweep.simulate`):
 
 ``veh`` (`VEH_*` indices): M, I_y, m_uf, m_ur, k_sf, k_sr, c_sf, c_sr, k_tf, k_tr, c_tf, c_tr,
 l_f, l_r, R_w, delta_s_f, delta_s_r, K_r_f, K_r_r, P_f, P_r, then the reciprocals 1/M, 1/I_y,
-1/m_uf, 1/m_ur, 1/(2 R_w) and the foot-print prefactors 2 K_r R_w of each axle (multiplying by a
-stored reciprocal is cheaper than dividing in the time loop).
+1/m_uf, 1/m_ur and 1/(2 R_w) (multiplying by a stored reciprocal is cheaper than dividing in
+the time loop).
 
 ``exc`` (`EXC_*` indices): (m e)_f, (m e)_r in kg m; unbalance phases phi_f, phi_r in rad;
 run-out amplitudes dr_max_f, dr_max_r in m; run-out phases phi_rf, phi_rr in rad.
@@ -29,10 +29,9 @@ from truckride_sweep.contact import data_pointer, footprint_force, point_force
 (
     VEH_M, VEH_IY, VEH_MUF, VEH_MUR, VEH_KSF, VEH_KSR, VEH_CSF, VEH_CSR, VEH_KTF, VEH_KTR,
     VEH_CTF, VEH_CTR, VEH_LF, VEH_LR, VEH_RW, VEH_DSF, VEH_DSR, VEH_KRF, VEH_KRR, VEH_PF,
-    VEH_PR, VEH_INV_M, VEH_INV_IY, VEH_INV_MUF, VEH_INV_MUR, VEH_INV_2R, VEH_2KRR_F,
-    VEH_2KRR_R,
-) = range(28)
-N_VEH = 28
+    VEH_PR, VEH_INV_M, VEH_INV_IY, VEH_INV_MUF, VEH_INV_MUR, VEH_INV_2R,
+) = range(26)
+N_VEH = 26
 
 (EXC_MEF, EXC_MER, EXC_PHIF, EXC_PHIR, EXC_DRF, EXC_DRR, EXC_PHIRF, EXC_PHIRR) = range(8)
 N_EXC = 8
@@ -108,11 +107,11 @@ def derivatives(z, th, zuf, zur, zd, thd, zufd, zurd, veh, road_z, n, dx, aux, s
     zc_r = r - veh[VEH_DSR] + zur - dr_r
     if tire_model == TIRE_FOOTPRINT:
         ftf, sin_a_f = footprint_force(
-            road_z, n, dx, aux, x_f, zc_f, r, veh[VEH_INV_2R], veh[VEH_2KRR_F], veh[VEH_CTF],
+            road_z, n, dx, aux, x_f, zc_f, r, veh[VEH_INV_2R], veh[VEH_KRF], veh[VEH_CTF],
             speed_ms, zufd,
         )
         ftr, sin_a_r = footprint_force(
-            road_z, n, dx, aux, x_r, zc_r, r, veh[VEH_INV_2R], veh[VEH_2KRR_R], veh[VEH_CTR],
+            road_z, n, dx, aux, x_r, zc_r, r, veh[VEH_INV_2R], veh[VEH_KRR], veh[VEH_CTR],
             speed_ms, zurd,
         )
     else:

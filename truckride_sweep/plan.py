@@ -140,11 +140,12 @@ PARAM_COLUMNS: tuple[str, ...] = (
 RANDOM_COLUMNS: tuple[str, ...] = ("replicate", "road_seed", "road_ref")
 
 #: Rough cost model of one job, used only for the run-time estimate printed by `sweep plan`:
-#: seconds per RK4 step of the kernel (measured on the 2-core development machine), plus
-#: seconds per recorded sample for the measures and a fixed cost per job.
-S_PER_STEP = {"footprint": 1.5e-6, "point": 0.7e-6}
-S_PER_SAMPLE_MEASURES = 1.0e-6
-S_PER_JOB = 5e-3
+#: seconds per RK4 step of the kernel, plus seconds per recorded sample for the measures and a
+#: fixed cost per job (benchmarks/bench_kernel.py and bench_sweep.py on the 2-core development
+#: machine: 0.29 and 0.06 us per step, 1.5 ms of measures per 30 000 samples).
+S_PER_STEP = {"footprint": 0.3e-6, "point": 0.07e-6}
+S_PER_SAMPLE_MEASURES = 0.06e-6
+S_PER_JOB = 1e-3
 
 
 @dataclass(frozen=True)

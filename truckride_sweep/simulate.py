@@ -207,8 +207,6 @@ def pack_vehicle(vehicle: Vehicle) -> np.ndarray:
             v.static_load_f_n, v.static_load_r_n,
             1.0 / v.sprung_mass_kg, 1.0 / v.pitch_inertia_kgm2, 1.0 / v.unsprung_mass_f_kg,
             1.0 / v.unsprung_mass_r_kg, 0.5 / v.wheel_radius_m,
-            2.0 * v.k_radial_f_npmrad * v.wheel_radius_m,
-            2.0 * v.k_radial_r_npmrad * v.wheel_radius_m,
         ],
         dtype=np.float64,
     )
