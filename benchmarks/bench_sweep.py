@@ -1,7 +1,8 @@
 """End-to-end sweep benchmark (issue 6): jobs per second for 1 and 2 workers, parallel
 efficiency against the single-core kernel, and peak memory against the number of jobs.
 
-- Throughput: 30 s jobs (3 s run-in) of the thesis truck at 80 km/h on the medium road, dt 1 ms,
+- Throughput: 30 s jobs (3 s run-in) of the case of bench_kernel.py (thesis truck, 80 km/h,
+  medium road, dt 1 ms) with the rear unbalance phase varied from job to job,
   unbalance and run-out on, measures computed and Parquet parts written, through
   `truckride_sweep.execute.run_sweep` (loky backend). Workers are warmed up first (process start
   and numba cache load are reported separately), so the figure is the steady state a long sweep
@@ -27,6 +28,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 JOB_SPEC = """
 name = "bench-{n}"
@@ -39,6 +41,7 @@ speed_kmh = 80
 road = "medium"
 runout_r_m = 0.002
 runout_f_m = 0.001
+runout_phase_r_deg = 30.0
 unbalance_phase_r_deg = {phases}
 me_f_kgm = 0.4
 me_r_kgm = 0.8
@@ -52,35 +55,11 @@ def _spec_text(n: int, duration: float, run_in: float) -> str:
 
 def kernel_job_s(duration: float) -> float:
     """Best wall time of one job's bare kernel call (the single-core reference)."""
-    import numpy as np
+    from bench_kernel import kernel_cost
 
-    from truckride_sweep import kernel
-    from truckride_sweep.contact import road_tables
     from truckride_sweep.road import load_road
-    from truckride_sweep.simulate import (
-        TIRE_MODELS,
-        pack_excitations,
-        pack_vehicle,
-        prepare_road,
-        validate_run,
-    )
-    from truckride_sweep.vehicle import get_preset
 
-    truck = get_preset()
-    road = load_road("medium")
-    span = validate_run(truck, road, speed_kmh=80, dt_s=1e-3, duration_s=duration, run_in_s=3.0)
-    z = prepare_road(road.elevation_m, road.spacing_m, 20.0)
-    args = (z, road.spacing_m, road_tables(z, 0.5, road.spacing_m), pack_vehicle(truck),
-            pack_excitations(truck, {"me_f_kgm": 0.4, "me_r_kgm": 0.8, "runout_f_m": 1e-3,
-                                     "runout_r_m": 2e-3}),
-            80 / 3.6, span.x0_m, 1e-3, span.n_steps, 1, TIRE_MODELS["footprint"], np.zeros(8))
-    kernel.integrate(*args)
-    best = float("inf")
-    for _ in range(7):
-        t0 = time.perf_counter()
-        kernel.integrate(*args)
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return kernel_cost(load_road("medium"), "footprint", duration, repeats=7)["wall_s"]
 
 
 def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path) -> dict[str, float]:

@@ -5,16 +5,13 @@ Every test runs the real `simulate` on short runs (2 s windows after a 0.5 s run
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import pandas as pd
 import pandas.testing as pdt
 import pytest
+from killrun import run_and_kill
 
 from truckride_sweep.execute import default_batch_size, run_job, run_sweep
 from truckride_sweep.plan import make_plan, parse_spec
@@ -178,27 +175,7 @@ me_r_kgm = [0.0, 0.3, 0.6, 0.9, 1.2, 1.5]
 
 def test_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path):
     """SIGKILL the CLI after its first batch is on disk, run again, compare with a clean run."""
-    spec = tmp_path / "kill.toml"
-    spec.write_text(KILL_SPEC)
-    out = tmp_path / "killed"
-    parts = out / "parts"
-    cmd = [sys.executable, "-m", "truckride_sweep.cli", "run", str(spec), "--out", str(out),
-           "-j", "1", "--batch-size", "1", "--no-progress"]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and proc.poll() is None:
-            if parts.is_dir() and any(p.name.startswith("metrics-") for p in parts.iterdir()):
-                break
-            time.sleep(0.01)
-        os.kill(proc.pid, signal.SIGKILL)
-    finally:
-        proc.wait()
-    assert proc.returncode == -signal.SIGKILL
-    n_parts = sum(p.name.startswith("metrics-") for p in parts.iterdir())
-    assert 1 <= n_parts < 30, "the kill must interrupt the run part way"
-    assert not (out / "metrics.parquet").exists()
+    out, cmd, n_parts = run_and_kill(KILL_SPEC, tmp_path, 30)
 
     resumed = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr

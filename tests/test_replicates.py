@@ -6,17 +6,14 @@ Every simulation here is short (2 s windows after a 0.5 s run-in).
 
 from __future__ import annotations
 
-import os
-import signal
 import subprocess
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pandas.testing as pdt
 import pytest
+from killrun import run_and_kill
 from scipy import stats
 
 from truckride_sweep.errors import InputError
@@ -260,27 +257,7 @@ unbalance_phase_r_deg = [0, 90]
 def test_killed_replicated_run_resumes_to_exactly_the_uninterrupted_result(tmp_path):
     """SIGKILL the CLI after its first batch is on disk, run again, compare with a clean run
     (the pattern of tests/test_execute.py, on a replicated sweep with road realizations)."""
-    spec = tmp_path / "kill.toml"
-    spec.write_text(KILL_SPEC)
-    out = tmp_path / "killed"
-    parts = out / "parts"
-    cmd = [sys.executable, "-m", "truckride_sweep.cli", "run", str(spec), "--out", str(out),
-           "-j", "1", "--batch-size", "1", "--no-progress"]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and proc.poll() is None:
-            if parts.is_dir() and any(p.name.startswith("metrics-") for p in parts.iterdir()):
-                break
-            time.sleep(0.01)
-        os.kill(proc.pid, signal.SIGKILL)
-    finally:
-        proc.wait()
-    assert proc.returncode == -signal.SIGKILL
-    n_parts = sum(p.name.startswith("metrics-") for p in parts.iterdir())
-    assert 1 <= n_parts < 30, "the kill must interrupt the run part way"
-    assert not (out / "metrics.parquet").exists()
+    out, cmd, n_parts = run_and_kill(KILL_SPEC, tmp_path, 30)
 
     resumed = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr
