@@ -108,21 +108,23 @@ def kernel_cost(road, tire_model: str, duration_s: float, repeats: int) -> dict[
 
 
 def simulate_cost(road, duration_s: float, repeats: int) -> dict[str, float]:
-    """Best-of-`repeats` wall time of the public `simulate` plus its measures (one whole job)."""
+    """Best-of-`repeats` wall times of one whole job: `simulate`, its measures, its PSDs."""
     from truckride_sweep.simulate import simulate
 
-    best_sim = best_all = float("inf")
+    best = {"simulate_s": float("inf"), "measures_s": float("inf"), "psd_s": float("inf")}
     for _ in range(repeats):
         t0 = time.perf_counter()
         res = simulate(None, road, duration_s=duration_s, **CASE)
         t1 = time.perf_counter()
         res.measures()
-        res.psd()
         t2 = time.perf_counter()
-        best_sim = min(best_sim, t1 - t0)
-        best_all = min(best_all, t2 - t0)
-    return {"simulate_s": best_sim, "simulate_measures_psd_s": best_all,
-            "measures_share": (best_all - best_sim) / best_all}
+        res.psd()
+        t3 = time.perf_counter()
+        for key, dt in (("simulate_s", t1 - t0), ("measures_s", t2 - t1), ("psd_s", t3 - t2)):
+            best[key] = min(best[key], dt)
+    best["measures_per_simulate"] = best["measures_s"] / best["simulate_s"]
+    best["psd_per_simulate"] = best["psd_s"] / best["simulate_s"]
+    return best
 
 
 def scipy_baseline(road, simulated_s: float) -> dict[str, float]:
@@ -183,8 +185,10 @@ def main(argv: list[str] | None = None) -> dict:
         ("simulated s / wall s", f"{fp['simulated_s_per_wall_s']:.0f}",
          f"{pt['simulated_s_per_wall_s']:.0f}"),
         (f"one {duration:g}+3 s job, simulate (ms)", f"{fig['job']['simulate_s'] * 1e3:.1f}", ""),
-        ("  + measures + PSD (ms)", f"{fig['job']['simulate_measures_psd_s'] * 1e3:.1f}",
-         f"share {fig['job']['measures_share']:.0%}"),
+        ("  its measures (ms)", f"{fig['job']['measures_s'] * 1e3:.2f}",
+         f"{fig['job']['measures_per_simulate']:.0%} of simulate"),
+        ("  its PSDs, if asked (ms)", f"{fig['job']['psd_s'] * 1e3:.2f}",
+         f"{fig['job']['psd_per_simulate']:.0%} of simulate"),
         ("scipy RK45 wall s / simulated s", f"{sc['wall_per_simulated_s']:.2f}",
          f"({sc['rhs_evaluations']} RHS calls for {sc['simulated_s']} s)"),
         ("kernel wall s / simulated s", f"{kernel_per_sim_s:.2e}", ""),
@@ -192,9 +196,9 @@ def main(argv: list[str] | None = None) -> dict:
     ]
     print(f"kernel benchmark: thesis truck, 80 km/h, medium road (0.05 m), dt 1 ms, unbalance + "
           f"run-out on both axles; {fig['cores']} cores, best of {repeats}")
-    print(f"{'figure':<36}{'foot-print':>14}{'point':>14}")
+    print(f"{'figure':<36}{'foot-print':>14}{'point / note':>30}")
     for name, a, b in rows:
-        print(f"{name:<36}{a:>14}{b:>14}")
+        print(f"{name:<36}{a:>14}{b:>30}")
     ns.out.mkdir(parents=True, exist_ok=True)
     path = ns.out / f"kernel-{platform.node()}-{time.strftime('%Y%m%d-%H%M%S')}.json"
     path.write_text(json.dumps(fig, indent=2))

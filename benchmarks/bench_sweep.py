@@ -137,7 +137,7 @@ def main(argv: list[str] | None = None) -> dict:
     from truckride_sweep import __version__
 
     duration = 30.0
-    n1, n2 = (16, 32) if ns.quick else (60, 120)
+    n1, n2 = (16, 32) if ns.quick else (200, 400)
     fig: dict = {"benchmark": "sweep", "version": __version__, "host": platform.node(),
                  "cores": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
                  "quick": ns.quick, "job": f"{duration:g}+3 s at 80 km/h on medium, dt 1 ms"}
