@@ -458,3 +458,17 @@ def test_window_and_to_pandas():
     assert len(df) == res.t_s.size
     assert df["window"].sum() == res.t_s.size - res.window_start
     assert {"force_f_n", "z_ur_m", "patch_length_r_m"} <= set(df.columns)
+
+
+def test_measures_honour_the_run_in():
+    """MODEL.md section 6: measures use only the metric window. A spike planted in the last
+    record of the run-in changes no measure; the same spike in the first record of the window
+    changes the peak force."""
+    res = simulate(TRUCK, "smooth", speed_kmh=80, duration_s=5.0, run_in_s=2.0)
+    before = res.measures()
+    k = res.window_start
+    res.force_r_n[k - 1] = 1e7
+    res.acc_bounce_ms2[k - 1] = 1e3
+    assert res.measures() == before
+    res.force_r_n[k] = 1e7
+    assert res.measures()["force_max_r_n"] == 1e7
