@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 import pandas as pd
+from numba import njit
 
 from truckride_sweep import iso2631
 from truckride_sweep.errors import InputError
@@ -181,26 +182,70 @@ def _channels(n_expected: int | None = None, **channels) -> tuple[dict[str, np.n
     return out, n
 
 
+@njit(cache=True, nogil=True)
+def _sum_squares(x):
+    acc = 0.0
+    for v in x:
+        acc += v * v
+    return acc
+
+
 def _rms(x: np.ndarray) -> float:
-    return float(np.sqrt(np.mean(x * x)))
+    return math.sqrt(_sum_squares(x) / x.size)
+
+
+@njit(cache=True, nogil=True)
+def _force_moments(force):
+    """One pass for mean, max, min and the hop count, a second for the central moments."""
+    n = force.size
+    total = 0.0
+    fmax = -np.inf
+    fmin = np.inf
+    hop = 0
+    for v in force:
+        total += v
+        fmax = max(fmax, v)
+        fmin = min(fmin, v)
+        if v <= 0.0:
+            hop += 1
+    mean = total / n
+    var = 0.0
+    m4 = 0.0
+    if mean > 0.0:
+        inv = 1.0 / mean
+        for v in force:
+            d = v - mean
+            var += d * d
+            # Normalising before the 4th power keeps the moment O(1) and exact to rounding.
+            u = v * inv
+            u2 = u * u
+            m4 += u2 * u2
+    return mean, fmax, fmin, hop, var / n, m4 / n
+
+
+@njit(cache=True, nogil=True)
+def _mean_min_max(x):
+    total = 0.0
+    lo = np.inf
+    hi = -np.inf
+    for v in x:
+        total += v
+        lo = min(lo, v)
+        hi = max(hi, v)
+    return total / x.size, lo, hi
 
 
 def _force_stats(force: np.ndarray) -> tuple[float, float, float, float, float, float, float]:
     """DLC, mean, max, min, crest, road stress factor, hop fraction of one tire force."""
-    mean = float(np.mean(force))
-    fmax = float(np.max(force))
-    fmin = float(np.min(force))
-    hop = float(np.count_nonzero(force <= 0.0)) / force.size
+    mean, fmax, fmin, hop, var, m4 = _force_moments(force)
+    hop_fraction = hop / force.size
     if mean > 0.0:
-        # Normalising before the 4th power keeps the moments O(1) and exact to rounding.
-        u = force / mean
-        u2 = u * u
-        dlc = float(np.std(force, ddof=0)) / mean
+        dlc = math.sqrt(var) / mean
         crest = fmax / mean
-        rsf = float(np.mean(u2 * u2))
+        rsf = m4
     else:
         dlc = crest = rsf = math.nan
-    return dlc, mean, fmax, fmin, crest, rsf, hop
+    return dlc, mean, fmax, fmin, crest, rsf, hop_fraction
 
 
 def job_measures(
@@ -260,8 +305,8 @@ def job_measures(
 
     dlc_f, mean_f, max_f, min_f, crest_f, rsf_f, hop_f = _force_stats(ch["force_f_n"])
     dlc_r, mean_r, max_r, min_r, crest_r, rsf_r, hop_r = _force_stats(ch["force_r_n"])
-    patch_f = ch["patch_length_f_m"]
-    patch_r = ch["patch_length_r_m"]
+    pf_mean, pf_min, pf_max = _mean_min_max(ch["patch_length_f_m"])
+    pr_mean, pr_min, pr_max = _mean_min_max(ch["patch_length_r_m"])
 
     out: dict[str, float | str] = {
         "dlc_f": dlc_f,
@@ -283,12 +328,12 @@ def job_measures(
         "rsf_r": rsf_r,
         "hop_fraction_f": hop_f,
         "hop_fraction_r": hop_r,
-        "patch_length_mean_f_m": float(np.mean(patch_f)),
-        "patch_length_min_f_m": float(np.min(patch_f)),
-        "patch_length_max_f_m": float(np.max(patch_f)),
-        "patch_length_mean_r_m": float(np.mean(patch_r)),
-        "patch_length_min_r_m": float(np.min(patch_r)),
-        "patch_length_max_r_m": float(np.max(patch_r)),
+        "patch_length_mean_f_m": pf_mean,
+        "patch_length_min_f_m": pf_min,
+        "patch_length_max_f_m": pf_max,
+        "patch_length_mean_r_m": pr_mean,
+        "patch_length_min_r_m": pr_min,
+        "patch_length_max_r_m": pr_max,
         "vdv_bounce_wk_ms175": iso2631._vdv(bounce_wk, fs),
         "comfort_band": iso2631.comfort_band(rms_bounce_wk),
     }
