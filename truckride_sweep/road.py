@@ -27,6 +27,7 @@ import json
 import math
 import os
 import re
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -610,13 +611,21 @@ def write_road(profile: RoadProfile, path: str | Path) -> Path:
 
 # --------------------------------------------------------------------------- registry
 def roads_dir() -> Path:
-    """Directory of the shipped roads (``TRUCKRIDE_ROADS_DIR`` or the repository's roads/)."""
+    """Directory of the shipped roads.
+
+    ``TRUCKRIDE_ROADS_DIR`` if set; else the repository's ``roads/`` (an editable install);
+    else the copy a regular install puts under ``<prefix>/share/truckride-sweep/roads``.
+    """
     env = os.environ.get("TRUCKRIDE_ROADS_DIR")
     if env:
         return Path(env).expanduser().resolve()
     import truckride_sweep
 
-    return Path(truckride_sweep.__file__).resolve().parents[1] / "roads"
+    repo = Path(truckride_sweep.__file__).resolve().parents[1] / "roads"
+    if repo.is_dir():
+        return repo
+    installed = Path(sys.prefix) / "share" / "truckride-sweep" / "roads"
+    return installed if installed.is_dir() else repo
 
 
 def _shipped_file(name: str) -> Path | None:
