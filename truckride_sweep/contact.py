@@ -136,8 +136,8 @@ def footprint_contact(road_z, n, dx, aux, xc, zc, r):
     reach = (r2 - h * h + 0.09 * r2) * (1.0 / (0.6 * r)) if h > 0.0 else r
     if reach > r:
         reach = r
-    # floor + 1 rather than ceil: a vertex exactly at reach is on the arc's level with the
-    # shadow maximum and cannot be inside.
+    # floor + 1 rather than ceil: a vertex exactly at the (upper bound of the) reach lies where
+    # the arc is at or above the shadow maximum, so it cannot be inside.
     i_lo = int((xc - reach) * inv_dx) + 1
     i_hi = int((xc + reach) * inv_dx)
     if i_lo < 1:
