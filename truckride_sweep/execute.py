@@ -184,9 +184,18 @@ def run_batch(
 
 
 # --------------------------------------------------------------------------- the sweep
-def default_batch_size(n_pending: int, n_workers: int) -> int:
-    """Jobs per task: about four tasks per worker, at most 32 jobs, so resume loses little."""
-    return max(1, min(32, n_pending // (4 * max(1, n_workers))))
+#: Aim of the automatic batch size: about this many seconds of work per task, so that
+#: dispatching a task and writing its part cost ~1 % of it, and a kill loses little.
+TASK_TARGET_S = 1.0
+
+
+def default_batch_size(n_pending: int, n_workers: int, job_s: float | None = None) -> int:
+    """Jobs per task: at least four tasks per worker (load balance), and about
+    `TASK_TARGET_S` of work per task given the estimated seconds per job `job_s` (at most 32
+    jobs when no estimate is given)."""
+    per_worker = max(1, n_pending // (4 * max(1, n_workers)))
+    cap = 32 if not job_s or job_s <= 0 else max(1, int(TASK_TARGET_S / job_s))
+    return max(1, min(per_worker, cap))
 
 
 def run_sweep(
@@ -252,7 +261,8 @@ def run_sweep(
         parts.mkdir(parents=True, exist_ok=True)
         write_plan_files(plan, out, plan_meta)
         if pending:
-            b_used = batch_size or default_batch_size(len(pending), n_workers_used)
+            job_s = plan.estimate_runtime_s(1) / max(1, plan.n_jobs)
+            b_used = batch_size or default_batch_size(len(pending), n_workers_used, job_s)
             batches = [pending[i:i + b_used] for i in range(0, len(pending), b_used)]
             run_s = _run_batches(batches, plan.roads, psd, psd_key, parts, parallel_kwargs,
                                  progress, len(pending))
