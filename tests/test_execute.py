@@ -192,3 +192,33 @@ def test_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path):
               progress=False)
     pdt.assert_frame_equal(metrics_frame(out), metrics_frame(clean))
     pdt.assert_frame_equal(read_psd(out), read_psd(clean))
+
+
+def test_driver_position_measures_in_a_sweep(tmp_path, reference):
+    """[simulation] driver_offset_m adds the driver-position ride measures (z'' + d theta'',
+    MODEL.md section 1 sign convention) as columns, equal to those of `simulate` for the same
+    job; without it there are none. It is a job parameter, so it changes the job ids."""
+    from truckride_sweep.simulate import simulate
+
+    text = SPEC.replace("psd = true\n", "psd = false\ndriver_offset_m = 3.0\n")
+    plan = plan_of(text)
+    run_sweep(plan, tmp_path, n_jobs=1, progress=False)
+    m = read_metrics(tmp_path)
+    assert {"rms_driver_ms2", "rms_driver_wk_ms2", "vdv_driver_wk_ms175"} <= set(m.columns)
+    assert "rms_driver_ms2" not in read_metrics(reference).columns
+    assert not set(m["job_id"]) & set(read_metrics(reference)["job_id"])
+    row = m.iloc[4]
+    res = simulate(None, "smooth", speed_kmh=row["speed_kmh"], duration_s=2.0, run_in_s=0.5,
+                   me_f_kgm=row["me_f_kgm"], me_r_kgm=row["me_r_kgm"])
+    direct = res.measures(driver_offset_m=3.0)
+    for col in ("rms_driver_ms2", "rms_driver_wk_ms2", "vdv_driver_wk_ms175", "dlc_r"):
+        assert row[col] == pytest.approx(direct[col], rel=1e-12)
+    # The driver 3 m ahead of the CG sees pitch as well as bounce: not the CG's value.
+    assert row["rms_driver_ms2"] != pytest.approx(row["rms_bounce_ms2"], rel=1e-3)
+
+
+def test_driver_offset_must_be_a_number():
+    from truckride_sweep.errors import InputError
+
+    with pytest.raises(InputError, match="driver_offset_m"):
+        plan_of(SPEC.replace("psd = true\n", 'driver_offset_m = "cab"\n'))

@@ -96,6 +96,7 @@ def run_job(
             runout_r_m=job["runout_r_m"],
             runout_phase_f_deg=job["runout_phase_f_deg"],
             runout_phase_r_deg=job["runout_phase_r_deg"],
+            driver_offset_m=_optional(job.get("driver_offset_m")),
         )
         measures = result.measures()
         psd_df = None
@@ -151,6 +152,13 @@ def job_road(job: dict[str, Any], roads: dict[str, Any]):
             f"not the planned {sha}; re-plan the sweep with this installation."
         )
     return profile
+
+
+def _optional(v: Any) -> float | None:
+    """A job's optional number: None (or NaN, as a missing value reads back from Parquet)."""
+    if v is None or (isinstance(v, float) and v != v):
+        return None
+    return float(v)
 
 
 def job_vehicle(job: dict[str, Any]):
@@ -415,7 +423,8 @@ def consolidate(
     if missing:
         raise InputError(f"{len(missing)} jobs have no result in {parts}; run the sweep again.")
     results = done.reindex(plan.jobs["job_id"])
-    measure_cols = measure_names(driver=False)
+    driver = "driver_offset_m" in plan.jobs and bool(plan.jobs["driver_offset_m"].notna().any())
+    measure_cols = measure_names(driver=driver)
     extra = sorted(c for c in results.columns
                    if c not in measure_cols and c not in ("status", "error", "psd_key", "_seq"))
     metrics = plan.jobs.drop(columns=["simulated_s"]).reset_index(drop=True)

@@ -105,6 +105,7 @@ SIMULATION_DEFAULTS: dict[str, Any] = {
     "psd": False,
     "psd_resolution_hz": 0.25,
     "psd_max_frequency_hz": 50.0,  # keeps PSD tables small; covers 2x wheel frequency at 100 km/h
+    "driver_offset_m": None,  # also ride measures at a point this far ahead of the CG
 }
 _SIMULATION_KINDS = {
     "dt_s": "positive",
@@ -115,6 +116,7 @@ _SIMULATION_KINDS = {
     "psd": "bool",
     "psd_resolution_hz": "positive",
     "psd_max_frequency_hz": "positive",
+    "driver_offset_m": "finite",
 }
 TIRE_MODELS = ("footprint", "point")
 _TOP_KEYS = ("name", "description", "simulation", "vehicle", "grid", "include", "replicates",
@@ -131,6 +133,7 @@ PARAM_COLUMNS: tuple[str, ...] = (
     "duration_s",
     "run_in_s",
     "taper_m",
+    "driver_offset_m",
 )
 
 #: Columns of every job row after the parameters: the replicate index (-1 outside replicates),
@@ -553,6 +556,7 @@ def expand(spec: SweepSpec) -> list[dict[str, Any]]:
         "duration_s": spec.simulation["duration_s"],
         "run_in_s": float(spec.simulation["run_in_s"]),
         "taper_m": float(spec.simulation["taper_m"]),
+        "driver_offset_m": spec.simulation["driver_offset_m"],
     }
     names = [n for names_, _ in spec.axes for n in names_]
     sampled = list(spec.design.ranges) if spec.design is not None else []
