@@ -146,6 +146,15 @@ def scipy_baseline(road, simulated_s: float) -> dict[str, float]:
             "rhs_evaluations": int(out["n_rhs_evaluations"])}
 
 
+def write_figures(fig: dict, out_dir: Path, kind: str) -> Path:
+    """Write a benchmark's figures as ``<out_dir>/<kind>-<host>-<date>.json`` and say where."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    path = out_dir / f"{kind}-{platform.node()}-{time.strftime('%Y%m%d-%H%M%S')}.json"
+    path.write_text(json.dumps(fig, indent=2))
+    print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+    return path
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short version for CI")
@@ -199,10 +208,7 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"{'figure':<36}{'foot-print':>14}{'point / note':>30}")
     for name, a, b in rows:
         print(f"{name:<36}{a:>14}{b:>30}")
-    ns.out.mkdir(parents=True, exist_ok=True)
-    path = ns.out / f"kernel-{platform.node()}-{time.strftime('%Y%m%d-%H%M%S')}.json"
-    path.write_text(json.dumps(fig, indent=2))
-    print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+    write_figures(fig, ns.out, "kernel")
     return fig
 
 

@@ -17,7 +17,6 @@ Run ``python benchmarks/bench_sweep.py`` (``--quick`` for a short version).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import subprocess
@@ -166,10 +165,9 @@ def main(argv: list[str] | None = None) -> dict:
     for m in fig["memory"]:
         print(f"peak RSS of 'sweep run -j 2' on {m['jobs']:>6} short jobs: "
               f"{m['peak_rss_mb']:7.0f} MB ({m['wall_s']:.1f} s)")
-    ns.out.mkdir(parents=True, exist_ok=True)
-    path = ns.out / f"sweep-{platform.node()}-{time.strftime('%Y%m%d-%H%M%S')}.json"
-    path.write_text(json.dumps(fig, indent=2))
-    print(f"written {path.relative_to(ROOT) if path.is_relative_to(ROOT) else path}")
+    from bench_kernel import write_figures
+
+    write_figures(fig, ns.out, "sweep")
     return fig
 
 

@@ -38,3 +38,19 @@ def run_and_kill(spec_text: str, tmp_path: Path, n_jobs: int) -> tuple[Path, lis
     assert 1 <= n_parts < n_jobs, "the kill must interrupt the run part way"
     assert not (out / "metrics.parquet").exists()
     return out, cmd, n_parts
+
+
+def kill_resume_and_clean(spec_text: str, tmp_path: Path, n_jobs: int) -> tuple[Path, Path]:
+    """`run_and_kill`, then run the same command again (it must report the surviving parts as
+    done), and run the same spec uninterrupted in process. Returns (resumed, clean) folders."""
+    from truckride_sweep.execute import run_sweep
+    from truckride_sweep.plan import make_plan, parse_spec
+
+    out, cmd, n_parts = run_and_kill(spec_text, tmp_path, n_jobs)
+    resumed = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert f"{n_jobs} jobs, {n_parts} already done" in resumed.stdout
+    clean = tmp_path / "clean"
+    run_sweep(make_plan(parse_spec(spec_text, base_dir=tmp_path)), clean, n_jobs=1,
+              progress=False)
+    return out, clean

@@ -5,13 +5,12 @@ Every test runs the real `simulate` on short runs (2 s windows after a 0.5 s run
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import pandas as pd
 import pandas.testing as pdt
 import pytest
-from killrun import run_and_kill
+from killrun import kill_resume_and_clean
 
 from truckride_sweep.execute import default_batch_size, run_job, run_sweep
 from truckride_sweep.plan import make_plan, parse_spec
@@ -181,15 +180,7 @@ me_r_kgm = [0.0, 0.3, 0.6, 0.9, 1.2, 1.5]
 
 def test_killed_run_resumes_to_exactly_the_uninterrupted_result(tmp_path):
     """SIGKILL the CLI after its first batch is on disk, run again, compare with a clean run."""
-    out, cmd, n_parts = run_and_kill(KILL_SPEC, tmp_path, 30)
-
-    resumed = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
-    assert resumed.returncode == 0, resumed.stderr
-    assert f"30 jobs, {n_parts} already done" in resumed.stdout
-
-    clean = tmp_path / "clean"
-    run_sweep(make_plan(parse_spec(KILL_SPEC, base_dir=tmp_path)), clean, n_jobs=1,
-              progress=False)
+    out, clean = kill_resume_and_clean(KILL_SPEC, tmp_path, 30)
     pdt.assert_frame_equal(metrics_frame(out), metrics_frame(clean))
     pdt.assert_frame_equal(read_psd(out), read_psd(clean))
 

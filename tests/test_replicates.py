@@ -6,14 +6,13 @@ Every simulation here is short (2 s windows after a 0.5 s run-in).
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pandas.testing as pdt
 import pytest
-from killrun import run_and_kill
+from killrun import kill_resume_and_clean
 from scipy import stats
 
 from truckride_sweep.errors import InputError
@@ -257,13 +256,5 @@ unbalance_phase_r_deg = [0, 90]
 def test_killed_replicated_run_resumes_to_exactly_the_uninterrupted_result(tmp_path):
     """SIGKILL the CLI after its first batch is on disk, run again, compare with a clean run
     (the pattern of tests/test_execute.py, on a replicated sweep with road realizations)."""
-    out, cmd, n_parts = run_and_kill(KILL_SPEC, tmp_path, 30)
-
-    resumed = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True)
-    assert resumed.returncode == 0, resumed.stderr
-    assert f"30 jobs, {n_parts} already done" in resumed.stdout
-
-    clean = tmp_path / "clean"
-    run_sweep(make_plan(parse_spec(KILL_SPEC, base_dir=tmp_path)), clean, n_jobs=1,
-              progress=False)
+    out, clean = kill_resume_and_clean(KILL_SPEC, tmp_path, 30)
     pdt.assert_frame_equal(metrics_frame(out), metrics_frame(clean))

@@ -96,7 +96,7 @@ def run_job(
             runout_r_m=job["runout_r_m"],
             runout_phase_f_deg=job["runout_phase_f_deg"],
             runout_phase_r_deg=job["runout_phase_r_deg"],
-            driver_offset_m=_optional(job.get("driver_offset_m")),
+            driver_offset_m=job.get("driver_offset_m"),
         )
         measures = result.measures()
         psd_df = None
@@ -152,13 +152,6 @@ def job_road(job: dict[str, Any], roads: dict[str, Any]):
             f"not the planned {sha}; re-plan the sweep with this installation."
         )
     return profile
-
-
-def _optional(v: Any) -> float | None:
-    """A job's optional number: None (or NaN, as a missing value reads back from Parquet)."""
-    if v is None or (isinstance(v, float) and v != v):
-        return None
-    return float(v)
 
 
 def job_vehicle(job: dict[str, Any]):

@@ -237,16 +237,19 @@ def _signal(signal, what: str = "signal") -> np.ndarray:
     return x
 
 
-def _rate(sample_rate_hz) -> float:
+def _positive_hz(value, what: str) -> float:
+    """A finite positive number of Hz, or an `InputError` naming `what`."""
     try:
-        fs = float(sample_rate_hz)
+        x = float(value)
     except (TypeError, ValueError):
-        raise InputError(
-            f"sample_rate_hz={sample_rate_hz!r} is not a number; pass a rate in Hz."
-        ) from None
-    if not math.isfinite(fs) or fs <= 0.0:
-        raise InputError(f"sample_rate_hz={sample_rate_hz!r} must be a positive number of Hz.")
-    return fs
+        raise InputError(f"{what}={value!r} is not a number; pass a value in Hz.") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise InputError(f"{what}={value!r} must be a positive number of Hz.")
+    return x
+
+
+def _rate(sample_rate_hz) -> float:
+    return _positive_hz(sample_rate_hz, "sample_rate_hz")
 
 
 def weight_signal(name: str, signal, sample_rate_hz: float) -> np.ndarray:
@@ -305,8 +308,7 @@ def _weighted_rms(name: str, x: np.ndarray, fs: float) -> float:
 
 def weighted_rms(name: str, signal, sample_rate_hz: float) -> float:
     """Root mean square of the weighted signal (ISO 2631-1 eq. 1), same unit as `signal`."""
-    y = weight_signal(name, signal, sample_rate_hz)
-    return float(np.sqrt(np.mean(y * y)))
+    return _weighted_rms(_parameters(name).name, _signal(signal), _rate(sample_rate_hz))
 
 
 def vibration_dose_value(weighted_signal, sample_rate_hz: float) -> float:

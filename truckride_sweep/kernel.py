@@ -31,10 +31,8 @@ from truckride_sweep.contact import data_pointer, footprint_force, point_force
     VEH_CTF, VEH_CTR, VEH_LF, VEH_LR, VEH_RW, VEH_DSF, VEH_DSR, VEH_KRF, VEH_KRR, VEH_PF,
     VEH_PR, VEH_INV_M, VEH_INV_IY, VEH_INV_MUF, VEH_INV_MUR, VEH_INV_2R,
 ) = range(26)
-N_VEH = 26
 
 (EXC_MEF, EXC_MER, EXC_PHIF, EXC_PHIR, EXC_DRF, EXC_DRR, EXC_PHIRF, EXC_PHIRR) = range(8)
-N_EXC = 8
 
 (
     CH_T, CH_FF, CH_FR, CH_ZDD, CH_THDD, CH_ZUFDD, CH_ZURDD, CH_SIN_ALPHA_F, CH_SIN_ALPHA_R,

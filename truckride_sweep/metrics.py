@@ -416,14 +416,7 @@ def job_psds(
         acc_pitch_rads2=acc_pitch_rads2,
         acc_driver_ms2=acc_driver_ms2,
     )
-    try:
-        res = float(resolution_hz)
-    except (TypeError, ValueError):
-        raise InputError(
-            f"resolution_hz={resolution_hz!r} is not a number; pass a resolution in Hz."
-        ) from None
-    if not math.isfinite(res) or res <= 0.0:
-        raise InputError(f"resolution_hz={resolution_hz!r} must be a positive number of Hz.")
+    res = iso2631._positive_hz(resolution_hz, "resolution_hz")
     nperseg = min(int(round(fs / res)), n)
     if nperseg < MIN_SAMPLES:
         raise InputError(
@@ -431,11 +424,7 @@ def job_psds(
             f"use at most {fs / MIN_SAMPLES:g} Hz."
         )
     if max_frequency_hz is not None:
-        fmax = float(max_frequency_hz)
-        if not math.isfinite(fmax) or fmax <= 0.0:
-            raise InputError(
-                f"max_frequency_hz={max_frequency_hz!r} must be a positive number of Hz."
-            )
+        fmax = iso2631._positive_hz(max_frequency_hz, "max_frequency_hz")
 
     series = {
         "force_f": ch["force_f_n"],

@@ -321,17 +321,18 @@ class SimulationResult:
         return 2.0 * self.vehicle.wheel_radius_m * self.sin_alpha_r
 
     def driver_acc_ms2(self, driver_offset_m: float) -> np.ndarray:
-        """Vertical acceleration at a point `driver_offset_m` ahead of the CG, z'' + x theta''.
+        """Vertical acceleration at a point `driver_offset_m` ahead of the CG, z'' + x theta''
+        (`truckride_sweep.metrics.point_acceleration`)."""
+        from truckride_sweep.metrics import point_acceleration
 
-        With theta positive nose-up (MODEL.md section 1), a point ahead of the CG rises by
-        x theta, as the front suspension attachment does in section 2.
-        """
-        return self.acc_bounce_ms2 + float(driver_offset_m) * self.acc_pitch_rads2
+        return point_acceleration(self.acc_bounce_ms2, self.acc_pitch_rads2, driver_offset_m)
 
-    _CHANNELS = (
+    #: Recorded channels (fields), then derived ones (properties).
+    _RECORDED = (
         "t_s", "force_f_n", "force_r_n", "acc_bounce_ms2", "acc_pitch_rads2",
-        "acc_unsprung_f_ms2", "acc_unsprung_r_ms2", "alpha_f_rad", "alpha_r_rad",
+        "acc_unsprung_f_ms2", "acc_unsprung_r_ms2", "sin_alpha_f", "sin_alpha_r",
     )
+    _DERIVED = ("alpha_f_rad", "alpha_r_rad", "patch_length_f_m", "patch_length_r_m")
     _STATES = (
         "z_m", "theta_rad", "z_uf_m", "z_ur_m", "vz_ms", "vtheta_rads", "vz_uf_ms", "vz_ur_ms",
     )
@@ -339,13 +340,11 @@ class SimulationResult:
     def window(self) -> dict[str, np.ndarray]:
         """The recorded channels restricted to the metric window (MODEL.md section 6).
 
-        Keys: the `_CHANNELS` names except the half-angles, plus ``sin_alpha_f``,
-        ``sin_alpha_r``, ``patch_length_f_m`` and ``patch_length_r_m`` (views where possible).
+        Keys: the `_RECORDED` channels (views) plus ``patch_length_f_m`` and
+        ``patch_length_r_m``.
         """
         s = slice(self.window_start, None)
-        out = {name: getattr(self, name)[s] for name in self._CHANNELS if "alpha" not in name}
-        out["sin_alpha_f"] = self.sin_alpha_f[s]
-        out["sin_alpha_r"] = self.sin_alpha_r[s]
+        out = {name: getattr(self, name)[s] for name in self._RECORDED}
         two_r = 2.0 * self.vehicle.wheel_radius_m
         out["patch_length_f_m"] = two_r * out["sin_alpha_f"]
         out["patch_length_r_m"] = two_r * out["sin_alpha_r"]
@@ -356,9 +355,7 @@ class SimulationResult:
         metric window)."""
         import pandas as pd
 
-        data = {name: getattr(self, name) for name in self._CHANNELS}
-        data["patch_length_f_m"] = self.patch_length_f_m
-        data["patch_length_r_m"] = self.patch_length_r_m
+        data = {name: getattr(self, name) for name in self._RECORDED + self._DERIVED}
         for j, name in enumerate(self._STATES):
             data[name] = self.states[:, j]
         df = pd.DataFrame(data)
