@@ -47,6 +47,31 @@ TS_R0, TS_NR, TS_B0, TS_NB, TS_AXLE, TS_TRACK = range(6)
 TS_X, TS_R, TS_DS, TS_KR, TS_K, TS_C, TS_P, TS_INV2R, TS_INV06R = range(9)
 TS_WIDTH_I, TS_WIDTH_F = 6, 9
 
+#: The kernel's own per-element records, built once per call by `_element_records` (not part
+#: of the packed tables), so that one index serves everything an element reads instead of an
+#: index table, two chunk tables and a parameter table: ``er_i`` (`ER_WIDTH_I` int64) holds
+#: its law, its kind, its gas state and CHUNK row indices into y then CHUNK slots of its B
+#: vector in dy (n_q + index); ``er_f`` (`ER_WIDTH_F` float64) its `el_f` row followed by the
+#: row's and the B vector's CHUNK values. That is for the usual element whose row and B vector
+#: are one chunk each (`ER_ONE_CHUNK`: every pitch-plane element); an element with longer ones
+#: (`ER_CHUNKED`) keeps the chunked path, its first row chunk, row chunks, first B chunk and B
+#: chunks in the row-index slots.
+ER_LAW, ER_KIND, ER_GAS, ER_ROW, ER_DY = 0, 1, 2, 3, 3 + CHUNK
+ER_WIDTH_I = 3 + 2 * CHUNK
+ER_RV, ER_BV = EL_WIDTH_F, EL_WIDTH_F + CHUNK
+ER_WIDTH_F = EL_WIDTH_F + 2 * CHUNK
+ER_ONE_CHUNK, ER_CHUNKED = 0, 1
+#: Per tire set, likewise (`_tire_records`): ``tr_i`` holds the index into y of a one-entry
+#: row and the slot in dy of a one-entry B vector (the usual tire set: its wheel's own
+#: coordinate), each -1 where the row or vector has more entries and the chunked path reads
+#: the first chunk and chunks that follow; then the excitation row and the offsets of the
+#: set's road track in the stacked road and road tables. ``tr_f`` is the `ts_f` row followed
+#: by the one-entry row's and B vector's values.
+TR_ROW, TR_DY, TR_R0, TR_NR, TR_B0, TR_NB, TR_AXLE, TR_ROAD, TR_AUX = range(9)
+TR_WIDTH_I = 9
+TR_RV, TR_BV = TS_WIDTH_F, TS_WIDTH_F + 1
+TR_WIDTH_F = TS_WIDTH_F + 2
+
 TIRE_FOOTPRINT = 0
 TIRE_POINT = 1
 #: Tire models by name (the ``tire_model`` of `simulate`), with their kernel codes.
@@ -126,19 +151,79 @@ def _scatter(ci, cv, c0, nc, f, dy, off):
         c += 1
 
 
+@njit(nogil=True, cache=True)
+def _element_records(el_i, el_f, chunk_i, chunk_v, n_q):
+    """``(er_i, er_f)`` of the elements (layout at `ER_WIDTH_I`), from the packed tables."""
+    n_el = el_i.shape[0]
+    er_i = np.zeros((max(n_el, 1), ER_WIDTH_I), dtype=np.int64)
+    er_f = np.zeros((max(n_el, 1), ER_WIDTH_F))
+    for e in range(n_el):
+        er_f[e, :EL_WIDTH_F] = el_f[e]
+        er_i[e, ER_LAW] = el_i[e, EL_LAW]
+        er_i[e, ER_GAS] = el_i[e, EL_GAS]
+        r = el_i[e, EL_R0]
+        bb = el_i[e, EL_B0]
+        # A one-entry row stays chunked: `_row_dots` takes it without the padding's zeros.
+        if el_i[e, EL_NR] != 1 or el_i[e, EL_NB] != 1 or chunk_v[r, 1] == 0.0:
+            er_i[e, ER_KIND] = ER_CHUNKED
+            er_i[e, ER_ROW] = r
+            er_i[e, ER_ROW + 1] = el_i[e, EL_NR]
+            er_i[e, ER_ROW + 2] = bb
+            er_i[e, ER_ROW + 3] = el_i[e, EL_NB]
+            continue
+        er_i[e, ER_KIND] = ER_ONE_CHUNK
+        for m in range(CHUNK):
+            er_i[e, ER_ROW + m] = chunk_i[r, m]
+            er_f[e, ER_RV + m] = chunk_v[r, m]
+            er_i[e, ER_DY + m] = n_q + chunk_i[bb, m]
+            er_f[e, ER_BV + m] = chunk_v[bb, m]
+    return er_i, er_f
+
+
+@njit(nogil=True, cache=True)
+def _tire_records(ts_i, ts_f, chunk_i, chunk_v, n_q, n):
+    """``(tr_i, tr_f)`` of the tire sets (layout at `TR_WIDTH_I`), from the packed tables;
+    ``n`` samples per road track."""
+    n_ts = ts_i.shape[0]
+    tr_i = np.zeros((max(n_ts, 1), TR_WIDTH_I), dtype=np.int64)
+    tr_f = np.zeros((max(n_ts, 1), TR_WIDTH_F))
+    for s in range(n_ts):
+        tr_f[s, :TS_WIDTH_F] = ts_f[s]
+        r = ts_i[s, TS_R0]
+        bb = ts_i[s, TS_B0]
+        tr_i[s, TR_R0] = r
+        tr_i[s, TR_NR] = ts_i[s, TS_NR]
+        tr_i[s, TR_B0] = bb
+        tr_i[s, TR_NB] = ts_i[s, TS_NB]
+        # One entry: one chunk whose second value is padding (the test `_row_dots` makes).
+        tr_i[s, TR_ROW] = -1
+        if ts_i[s, TS_NR] == 1 and chunk_v[r, 1] == 0.0:
+            tr_i[s, TR_ROW] = chunk_i[r, 0]
+            tr_f[s, TR_RV] = chunk_v[r, 0]
+        tr_i[s, TR_DY] = -1
+        if ts_i[s, TS_NB] == 1 and chunk_v[bb, 1] == 0.0:
+            tr_i[s, TR_DY] = n_q + chunk_i[bb, 0]
+            tr_f[s, TR_BV] = chunk_v[bb, 0]
+        tr_i[s, TR_AXLE] = ts_i[s, TS_AXLE]
+        tr_i[s, TR_ROAD] = ts_i[s, TS_TRACK] * n
+        tr_i[s, TR_AUX] = 2 * ts_i[s, TS_TRACK] * n
+    return tr_i, tr_f
+
+
 @njit(nogil=True, cache=True, inline="always")
 def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, cv,
          road, n, dx, aux, speed_ms, x_last, u_ax, dr_ax, tire_model, force, sin_a, defl,
          centre):
     """Time derivative of the state (docs/model.md section 10.5): dy = [q', q'', mu'].
 
-    Every array is a `data_pointer`. Each element adds B_e F_e (B_e = -M^-1 row_e) with F_e its
-    law of the compression d = row . q and its rate; each pipe moves gas between two air
-    springs; each tire set adds B_t (F_t - P + U) (B_t = M^-1 row_t) with F_t the foot-print
-    (docs/model.md section 3) or point-contact force at its wheel centre, U the axle's
-    unbalance force (and, in 3-D, its wheel's couple as equal and opposite forces of the two
-    sides, `excitations.pack_wheel_excitations`); the set reads the road track ``ts_i[s,
-    TS_TRACK]`` (row of the stacked road, n samples each). The tire forces, contact
+    Every array is a `data_pointer`; ``ei``, ``ef`` are the element records and ``ti``, ``tf``
+    the tire-set records (`ER_WIDTH_I`, `TR_WIDTH_I`). Each element adds B_e F_e (B_e = -M^-1
+    row_e) with F_e its law of the compression d = row . q and its rate; each pipe moves gas
+    between two air springs; each tire set adds B_t (F_t - P + U) (B_t = M^-1 row_t) with F_t
+    the foot-print (docs/model.md section 3) or point-contact force at its wheel centre, U the
+    axle's unbalance force (and, in 3-D, its wheel's couple as equal and opposite forces of
+    the two sides, `excitations.pack_wheel_excitations`); the set reads its road track (row
+    ``ts_i[s, TS_TRACK]`` of the stacked road, n samples each). The tire forces, contact
     half-angle sines, element compressions and wheel-centre heights are left in ``force``,
     ``sin_a``, ``defl`` and ``centre``.
     """
@@ -148,39 +233,64 @@ def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, 
     for i in range(2 * n_q, n_y):
         dy[i] = 0.0
     for e in range(n_el):
-        b = EL_WIDTH_I * e
-        p = EL_WIDTH_F * e
-        d, dd = _row_dots(ci, cv, ei[b + EL_R0], ei[b + EL_NR], y, n_q)
+        b = ER_WIDTH_I * e
+        p = ER_WIDTH_F * e
+        one_chunk = ei[b + ER_KIND] == ER_ONE_CHUNK
+        if one_chunk:
+            # `_row_dots` of a one-chunk row: the same sums in the same order.
+            d = 0.0
+            dd = 0.0
+            for m in range(CHUNK):
+                j = ei[b + ER_ROW + m]
+                d += ef[p + ER_RV + m] * y[j]
+                dd += ef[p + ER_RV + m] * y[n_q + j]
+        else:
+            rd = _row_dots(ci, cv, ei[b + ER_ROW], ei[b + ER_ROW + 1], y, n_q)
+            d = rd[0]
+            dd = rd[1]
         defl[e] = d
-        law = ei[b + EL_LAW]
+        law = ei[b + ER_LAW]
         f = ef[p] * d + ef[p + 1] * dd
-        if law == LAW_PROGRESSIVE:
+        if law == LAW_LINEAR:
+            pass
+        elif law == LAW_PROGRESSIVE:
             f += ef[p + 2] * d * d * d
         elif law == LAW_LEAF:
             f += ef[p + 2] * math.tanh(dd * ef[p + 3])
         elif law == LAW_AIR:
             area = ef[p + 2]
             v0 = ef[p + 3]
-            g = ei[b + EL_GAS]
+            g = ei[b + ER_GAS]
             mu = 1.0 if g < 0 else y[g]
             pr = ef[p + 5] * (mu * v0 / (v0 - area * d)) ** ef[p + 4]
             pres[e] = pr
             f += area * (pr - ef[p + 6]) - ef[p + 7]
-        _scatter(ci, cv, ei[b + EL_B0], ei[b + EL_NB], f, dy, n_q)
+        if one_chunk:
+            for m in range(CHUNK):
+                dy[ei[b + ER_DY + m]] += ef[p + ER_BV + m] * f
+        else:
+            _scatter(ci, cv, ei[b + ER_ROW + 2], ei[b + ER_ROW + 3], f, dy, n_q)
     for j in range(n_pipe):
         ea = pi[2 * j]
         eb = pi[2 * j + 1]
         dp = pres[ea] - pres[eb]
-        dy[ei[EL_WIDTH_I * ea + EL_GAS]] -= pf[2 * j] * dp
-        dy[ei[EL_WIDTH_I * eb + EL_GAS]] += pf[2 * j + 1] * dp
+        dy[ei[ER_WIDTH_I * ea + ER_GAS]] -= pf[2 * j] * dp
+        dy[ei[ER_WIDTH_I * eb + ER_GAS]] += pf[2 * j + 1] * dp
     for s in range(n_ts):
-        b = TS_WIDTH_I * s
-        p = TS_WIDTH_F * s
-        zw, vw = _row_dots(ci, cv, ti[b + TS_R0], ti[b + TS_NR], y, n_q)
-        axle = ti[b + TS_AXLE]
-        trk = ti[b + TS_TRACK]
-        rz = pointer_offset(road, trk * n)
-        ra = pointer_offset(aux, 2 * trk * n)
+        b = TR_WIDTH_I * s
+        p = TR_WIDTH_F * s
+        jr = ti[b + TR_ROW]
+        if jr >= 0:
+            # A one-entry row (a wheel's own coordinate), as `_row_dots` takes it.
+            zw = tf[p + TR_RV] * y[jr]
+            vw = tf[p + TR_RV] * y[n_q + jr]
+        else:
+            rd = _row_dots(ci, cv, ti[b + TR_R0], ti[b + TR_NR], y, n_q)
+            zw = rd[0]
+            vw = rd[1]
+        axle = ti[b + TR_AXLE]
+        rz = pointer_offset(road, ti[b + TR_ROAD])
+        ra = pointer_offset(aux, ti[b + TR_AUX])
         r = tf[p + TS_R]
         xc = x_last + tf[p + TS_X]
         # Wheel-centre height over the road datum: the out-of-round tire reaches dr further down.
@@ -195,7 +305,13 @@ def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, 
             sa = 0.0
         force[s] = ft
         sin_a[s] = sa
-        _scatter(ci, cv, ti[b + TS_B0], ti[b + TS_NB], ft - tf[p + TS_P] + u_ax[axle], dy, n_q)
+        fd = ft - tf[p + TS_P] + u_ax[axle]
+        jd = ti[b + TR_DY]
+        if jd >= 0:
+            # A one-entry B vector: its padding would only add zeros into their sinks.
+            dy[jd] += tf[p + TR_BV] * fd
+        else:
+            _scatter(ci, cv, ti[b + TR_B0], ti[b + TR_NB], fd, dy, n_q)
 
 
 @njit(nogil=True, cache=True, inline="always")
@@ -320,12 +436,17 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
         ch[k] = math.cos(0.5 * om * dt)
         sh[k] = math.sin(0.5 * om * dt)
 
+    er_i, er_f = _element_records(el_i, el_f, chunk_i, chunk_v, n_q)
+    tr_i, tr_f = _tire_records(ts_i, ts_f, chunk_i, chunk_v, n_q, road_z.shape[-1])
+
     zp = data_pointer(road_z)
     ap = data_pointer(aux)
-    eip = data_pointer(el_i)
-    efp = data_pointer(el_f)
     tip = data_pointer(ts_i)
     tfp = data_pointer(ts_f)
+    erip = data_pointer(er_i)
+    erfp = data_pointer(er_f)
+    trip = data_pointer(tr_i)
+    trfp = data_pointer(tr_f)
     pip = data_pointer(pipes_i)
     pfp = data_pointer(pipes_f)
     cip = data_pointer(chunk_i)
@@ -395,8 +516,8 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 _rotate(cwp, swp, chp, shp, cwmp, swmp, n_ax)
                 axle_excitations(cwmp, swmp, axp, n_ax, ump, drmp)
             to_resync -= 1
-        _rhs(src, dyp, n_q, n_y, n_el, eip, efp, n_pipe, pip, pfp, prp, n_ts, tip, tfp, cip,
-             cvp, zp, n, dx, ap, speed_ms, x_s, u_s, dr_s, tire_model, fp, sp, dfp, zcp)
+        _rhs(src, dyp, n_q, n_y, n_el, erip, erfp, n_pipe, pip, pfp, prp, n_ts, trip, trfp,
+             cip, cvp, zp, n, dx, ap, speed_ms, x_s, u_s, dr_s, tire_model, fp, sp, dfp, zcp)
         if stage == 1:
             for i in range(n_y):
                 ysum[i] += 2.0 * dy[i]
@@ -525,5 +646,5 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     # The scratch arrays are used only through their pointers in the loop; without this numba
     # would free them right after taking the pointers (`keep_alive`).
     keep_alive((y, yt, dy, ysum, force, centre, sin_a, defl, pres, cw, sw, cwm, swm, ch, sh,
-                u0, dr0, um, drm))
+                u0, dr0, um, drm, er_i, er_f, tr_i, tr_f))
     return rec, status, step, index, value
