@@ -47,30 +47,32 @@ TS_R0, TS_NR, TS_B0, TS_NB, TS_AXLE, TS_TRACK = range(6)
 TS_X, TS_R, TS_DS, TS_KR, TS_K, TS_C, TS_P, TS_INV2R, TS_INV06R = range(9)
 TS_WIDTH_I, TS_WIDTH_F = 6, 9
 
-#: The kernel's own per-element records, built once per call by `_element_records` (not part
-#: of the packed tables), so that one index serves everything an element reads instead of an
-#: index table, two chunk tables and a parameter table: ``er_i`` (`ER_WIDTH_I` int64) holds
-#: its law, its kind, its gas state and CHUNK row indices into y then CHUNK slots of its B
-#: vector in dy (n_q + index); ``er_f`` (`ER_WIDTH_F` float64) its `el_f` row followed by the
-#: row's and the B vector's CHUNK values. That is for the usual element whose row and B vector
-#: are one chunk each (`ER_ONE_CHUNK`: every pitch-plane element); an element with longer ones
-#: (`ER_CHUNKED`) keeps the chunked path, its first row chunk, row chunks, first B chunk and B
-#: chunks in the row-index slots.
-ER_LAW, ER_KIND, ER_GAS, ER_ROW, ER_DY = 0, 1, 2, 3, 3 + CHUNK
-ER_WIDTH_I = 3 + 2 * CHUNK
-ER_RV, ER_BV = EL_WIDTH_F, EL_WIDTH_F + CHUNK
-ER_WIDTH_F = EL_WIDTH_F + 2 * CHUNK
-ER_ONE_CHUNK, ER_CHUNKED = 0, 1
-#: Per tire set, likewise (`_tire_records`): ``tr_i`` holds the index into y of a one-entry
-#: row and the slot in dy of a one-entry B vector (the usual tire set: its wheel's own
-#: coordinate), each -1 where the row or vector has more entries and the chunked path reads
-#: the first chunk and chunks that follow; then the excitation row and the offsets of the
-#: set's road track in the stacked road and road tables. ``tr_f`` is the `ts_f` row followed
-#: by the one-entry row's and B vector's values.
-TR_ROW, TR_DY, TR_R0, TR_NR, TR_B0, TR_NB, TR_AXLE, TR_ROAD, TR_AUX = range(9)
-TR_WIDTH_I = 9
-TR_RV, TR_BV = TS_WIDTH_F, TS_WIDTH_F + 1
-TR_WIDTH_F = TS_WIDTH_F + 2
+#: The kernel's own records of the elements and tire sets, built once per call by `_records`
+#: (not part of the packed tables), so that one index serves everything an element or tire set
+#: reads instead of an index table, two chunk tables and a parameter table. A record's row and
+#: B vector each have a kind: one entry (`K_ONE`: a wheel's own coordinate), one or two
+#: chunks (`K_CHUNK1`, `K_CHUNK2`: every pitch-plane and 3-D row), each with its `REC_N`
+#: indices (into y for a row, the slots n_q + index of dy for a B vector) and values in the
+#: record, in chunk order; or longer (`K_CHUNKED`), with its first chunk and chunks in the
+#: first two index slots, read through the chunk tables.
+K_ONE, K_CHUNK1, K_CHUNK2, K_CHUNKED = range(4)
+REC_N = 2 * CHUNK
+#: Element record ``er_i`` (int64): law, gas state (or -1), row kind, B kind, then the row's
+#: and the B vector's `REC_N` indices; ``er_f`` (float64): the `el_f` row, then their values.
+ER_LAW, ER_GAS, ER_RK, ER_BK, ER_ROW = range(5)
+ER_DY = ER_ROW + REC_N
+ER_WIDTH_I = ER_DY + REC_N
+ER_RV = EL_WIDTH_F
+ER_BV = ER_RV + REC_N
+ER_WIDTH_F = ER_BV + REC_N
+#: Tire-set record ``tr_i``: row kind, B kind, excitation row, offsets of its road track in
+#: the stacked road and road tables, then the indices; ``tr_f``: the `ts_f` row, then values.
+TR_RK, TR_BK, TR_AXLE, TR_ROAD, TR_AUX, TR_ROW = range(6)
+TR_DY = TR_ROW + REC_N
+TR_WIDTH_I = TR_DY + REC_N
+TR_RV = TS_WIDTH_F
+TR_BV = TR_RV + REC_N
+TR_WIDTH_F = TR_BV + REC_N
 
 TIRE_FOOTPRINT = 0
 TIRE_POINT = 1
@@ -152,62 +154,97 @@ def _scatter(ci, cv, c0, nc, f, dy, off):
 
 
 @njit(nogil=True, cache=True)
-def _element_records(el_i, el_f, chunk_i, chunk_v, n_q):
-    """``(er_i, er_f)`` of the elements (layout at `ER_WIDTH_I`), from the packed tables."""
-    n_el = el_i.shape[0]
-    er_i = np.zeros((max(n_el, 1), ER_WIDTH_I), dtype=np.int64)
-    er_f = np.zeros((max(n_el, 1), ER_WIDTH_F))
-    for e in range(n_el):
-        er_f[e, :EL_WIDTH_F] = el_f[e]
-        er_i[e, ER_LAW] = el_i[e, EL_LAW]
-        er_i[e, ER_GAS] = el_i[e, EL_GAS]
-        r = el_i[e, EL_R0]
-        bb = el_i[e, EL_B0]
-        # A one-entry row stays chunked: `_row_dots` takes it without the padding's zeros.
-        if el_i[e, EL_NR] != 1 or el_i[e, EL_NB] != 1 or chunk_v[r, 1] == 0.0:
-            er_i[e, ER_KIND] = ER_CHUNKED
-            er_i[e, ER_ROW] = r
-            er_i[e, ER_ROW + 1] = el_i[e, EL_NR]
-            er_i[e, ER_ROW + 2] = bb
-            er_i[e, ER_ROW + 3] = el_i[e, EL_NB]
-            continue
-        er_i[e, ER_KIND] = ER_ONE_CHUNK
+def _pack_vector(chunk_i, chunk_v, c0, nc, off, ri, b, rv, bv):
+    """Kind of the sparse vector in chunks c0 .. c0+nc-1, its indices (+ off) and values
+    written into ``ri[b:]``, ``rv[bv:]`` (for `K_CHUNKED`: c0 and nc in ``ri[b:b+2]``)."""
+    if nc == 1 and chunk_v[c0, 1] == 0.0:
+        # One entry (the padding of a chunk follows its entries): `_row_dots` takes it
+        # without the padding's zeros, and a B vector need not add them into its sinks.
+        ri[b] = off + chunk_i[c0, 0]
+        rv[bv] = chunk_v[c0, 0]
+        return K_ONE
+    if nc > 2:
+        ri[b] = c0
+        ri[b + 1] = nc
+        return K_CHUNKED
+    for c in range(nc):
         for m in range(CHUNK):
-            er_i[e, ER_ROW + m] = chunk_i[r, m]
-            er_f[e, ER_RV + m] = chunk_v[r, m]
-            er_i[e, ER_DY + m] = n_q + chunk_i[bb, m]
-            er_f[e, ER_BV + m] = chunk_v[bb, m]
-    return er_i, er_f
+            ri[b + CHUNK * c + m] = off + chunk_i[c0 + c, m]
+            rv[bv + CHUNK * c + m] = chunk_v[c0 + c, m]
+    return K_CHUNK1 if nc == 1 else K_CHUNK2
 
 
 @njit(nogil=True, cache=True)
-def _tire_records(ts_i, ts_f, chunk_i, chunk_v, n_q, n):
-    """``(tr_i, tr_f)`` of the tire sets (layout at `TR_WIDTH_I`), from the packed tables;
-    ``n`` samples per road track."""
+def _records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, n_q, n):
+    """``(er_i, er_f, tr_i, tr_f)``, the records of the elements and tire sets (layouts at
+    `ER_WIDTH_I`, `TR_WIDTH_I`) from the packed tables; ``n`` samples per road track."""
+    n_el = el_i.shape[0]
     n_ts = ts_i.shape[0]
-    tr_i = np.zeros((max(n_ts, 1), TR_WIDTH_I), dtype=np.int64)
-    tr_f = np.zeros((max(n_ts, 1), TR_WIDTH_F))
+    er_i = np.zeros(max(n_el, 1) * ER_WIDTH_I, dtype=np.int64)
+    er_f = np.zeros(max(n_el, 1) * ER_WIDTH_F)
+    tr_i = np.zeros(max(n_ts, 1) * TR_WIDTH_I, dtype=np.int64)
+    tr_f = np.zeros(max(n_ts, 1) * TR_WIDTH_F)
+    for e in range(n_el):
+        bi = ER_WIDTH_I * e
+        bf = ER_WIDTH_F * e
+        er_f[bf:bf + EL_WIDTH_F] = el_f[e]
+        er_i[bi + ER_LAW] = el_i[e, EL_LAW]
+        er_i[bi + ER_GAS] = el_i[e, EL_GAS]
+        er_i[bi + ER_RK] = _pack_vector(chunk_i, chunk_v, el_i[e, EL_R0], el_i[e, EL_NR], 0,
+                                        er_i, bi + ER_ROW, er_f, bf + ER_RV)
+        er_i[bi + ER_BK] = _pack_vector(chunk_i, chunk_v, el_i[e, EL_B0], el_i[e, EL_NB], n_q,
+                                        er_i, bi + ER_DY, er_f, bf + ER_BV)
     for s in range(n_ts):
-        tr_f[s, :TS_WIDTH_F] = ts_f[s]
-        r = ts_i[s, TS_R0]
-        bb = ts_i[s, TS_B0]
-        tr_i[s, TR_R0] = r
-        tr_i[s, TR_NR] = ts_i[s, TS_NR]
-        tr_i[s, TR_B0] = bb
-        tr_i[s, TR_NB] = ts_i[s, TS_NB]
-        # One entry: one chunk whose second value is padding (the test `_row_dots` makes).
-        tr_i[s, TR_ROW] = -1
-        if ts_i[s, TS_NR] == 1 and chunk_v[r, 1] == 0.0:
-            tr_i[s, TR_ROW] = chunk_i[r, 0]
-            tr_f[s, TR_RV] = chunk_v[r, 0]
-        tr_i[s, TR_DY] = -1
-        if ts_i[s, TS_NB] == 1 and chunk_v[bb, 1] == 0.0:
-            tr_i[s, TR_DY] = n_q + chunk_i[bb, 0]
-            tr_f[s, TR_BV] = chunk_v[bb, 0]
-        tr_i[s, TR_AXLE] = ts_i[s, TS_AXLE]
-        tr_i[s, TR_ROAD] = ts_i[s, TS_TRACK] * n
-        tr_i[s, TR_AUX] = 2 * ts_i[s, TS_TRACK] * n
-    return tr_i, tr_f
+        bi = TR_WIDTH_I * s
+        bf = TR_WIDTH_F * s
+        tr_f[bf:bf + TS_WIDTH_F] = ts_f[s]
+        tr_i[bi + TR_AXLE] = ts_i[s, TS_AXLE]
+        tr_i[bi + TR_ROAD] = ts_i[s, TS_TRACK] * n
+        tr_i[bi + TR_AUX] = 2 * ts_i[s, TS_TRACK] * n
+        tr_i[bi + TR_RK] = _pack_vector(chunk_i, chunk_v, ts_i[s, TS_R0], ts_i[s, TS_NR], 0,
+                                        tr_i, bi + TR_ROW, tr_f, bf + TR_RV)
+        tr_i[bi + TR_BK] = _pack_vector(chunk_i, chunk_v, ts_i[s, TS_B0], ts_i[s, TS_NB], n_q,
+                                        tr_i, bi + TR_DY, tr_f, bf + TR_BV)
+    return er_i, er_f, tr_i, tr_f
+
+
+@njit(nogil=True, cache=True, inline="always")
+def _record_dots(ri, rv, kind, ci, cv, y, n_q):
+    """(row . q, row . q') of a record's row of kind `kind` (indices ``ri``, values ``rv``):
+    the sums of `_row_dots`, in the same order."""
+    if kind == K_ONE:
+        j = ri[0]
+        return rv[0] * y[j], rv[0] * y[n_q + j]
+    if kind == K_CHUNKED:
+        return _row_dots(ci, cv, ri[0], ri[1], y, n_q)
+    s = 0.0
+    sd = 0.0
+    for m in range(CHUNK):
+        j = ri[m]
+        s += rv[m] * y[j]
+        sd += rv[m] * y[n_q + j]
+    if kind == K_CHUNK2:
+        for m in range(CHUNK, 2 * CHUNK):
+            j = ri[m]
+            s += rv[m] * y[j]
+            sd += rv[m] * y[n_q + j]
+    return s, sd
+
+
+@njit(nogil=True, cache=True, inline="always")
+def _record_scatter(di, bv, kind, ci, cv, f, dy, n_q):
+    """dy[slot] += value * f over a record's B vector of kind `kind` (slots ``di``, values
+    ``bv``), as `_scatter`."""
+    if kind == K_ONE:
+        dy[di[0]] += bv[0] * f
+    elif kind == K_CHUNKED:
+        _scatter(ci, cv, di[0], di[1], f, dy, n_q)
+    else:
+        for m in range(CHUNK):
+            dy[di[m]] += bv[m] * f
+        if kind == K_CHUNK2:
+            for m in range(CHUNK, 2 * CHUNK):
+                dy[di[m]] += bv[m] * f
 
 
 @njit(nogil=True, cache=True, inline="always")
@@ -235,19 +272,8 @@ def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, 
     for e in range(n_el):
         b = ER_WIDTH_I * e
         p = ER_WIDTH_F * e
-        one_chunk = ei[b + ER_KIND] == ER_ONE_CHUNK
-        if one_chunk:
-            # `_row_dots` of a one-chunk row: the same sums in the same order.
-            d = 0.0
-            dd = 0.0
-            for m in range(CHUNK):
-                j = ei[b + ER_ROW + m]
-                d += ef[p + ER_RV + m] * y[j]
-                dd += ef[p + ER_RV + m] * y[n_q + j]
-        else:
-            rd = _row_dots(ci, cv, ei[b + ER_ROW], ei[b + ER_ROW + 1], y, n_q)
-            d = rd[0]
-            dd = rd[1]
+        d, dd = _record_dots(pointer_offset(ei, b + ER_ROW), pointer_offset(ef, p + ER_RV),
+                             ei[b + ER_RK], ci, cv, y, n_q)
         defl[e] = d
         law = ei[b + ER_LAW]
         f = ef[p] * d + ef[p + 1] * dd
@@ -265,11 +291,8 @@ def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, 
             pr = ef[p + 5] * (mu * v0 / (v0 - area * d)) ** ef[p + 4]
             pres[e] = pr
             f += area * (pr - ef[p + 6]) - ef[p + 7]
-        if one_chunk:
-            for m in range(CHUNK):
-                dy[ei[b + ER_DY + m]] += ef[p + ER_BV + m] * f
-        else:
-            _scatter(ci, cv, ei[b + ER_ROW + 2], ei[b + ER_ROW + 3], f, dy, n_q)
+        _record_scatter(pointer_offset(ei, b + ER_DY), pointer_offset(ef, p + ER_BV),
+                        ei[b + ER_BK], ci, cv, f, dy, n_q)
     for j in range(n_pipe):
         ea = pi[2 * j]
         eb = pi[2 * j + 1]
@@ -279,15 +302,8 @@ def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, 
     for s in range(n_ts):
         b = TR_WIDTH_I * s
         p = TR_WIDTH_F * s
-        jr = ti[b + TR_ROW]
-        if jr >= 0:
-            # A one-entry row (a wheel's own coordinate), as `_row_dots` takes it.
-            zw = tf[p + TR_RV] * y[jr]
-            vw = tf[p + TR_RV] * y[n_q + jr]
-        else:
-            rd = _row_dots(ci, cv, ti[b + TR_R0], ti[b + TR_NR], y, n_q)
-            zw = rd[0]
-            vw = rd[1]
+        zw, vw = _record_dots(pointer_offset(ti, b + TR_ROW), pointer_offset(tf, p + TR_RV),
+                              ti[b + TR_RK], ci, cv, y, n_q)
         axle = ti[b + TR_AXLE]
         rz = pointer_offset(road, ti[b + TR_ROAD])
         ra = pointer_offset(aux, ti[b + TR_AUX])
@@ -306,12 +322,8 @@ def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, 
         force[s] = ft
         sin_a[s] = sa
         fd = ft - tf[p + TS_P] + u_ax[axle]
-        jd = ti[b + TR_DY]
-        if jd >= 0:
-            # A one-entry B vector: its padding would only add zeros into their sinks.
-            dy[jd] += tf[p + TR_BV] * fd
-        else:
-            _scatter(ci, cv, ti[b + TR_B0], ti[b + TR_NB], fd, dy, n_q)
+        _record_scatter(pointer_offset(ti, b + TR_DY), pointer_offset(tf, p + TR_BV),
+                        ti[b + TR_BK], ci, cv, fd, dy, n_q)
 
 
 @njit(nogil=True, cache=True, inline="always")
@@ -436,8 +448,8 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
         ch[k] = math.cos(0.5 * om * dt)
         sh[k] = math.sin(0.5 * om * dt)
 
-    er_i, er_f = _element_records(el_i, el_f, chunk_i, chunk_v, n_q)
-    tr_i, tr_f = _tire_records(ts_i, ts_f, chunk_i, chunk_v, n_q, road_z.shape[-1])
+    er_i, er_f, tr_i, tr_f = _records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, n_q,
+                                      road_z.shape[-1])
 
     zp = data_pointer(road_z)
     ap = data_pointer(aux)
