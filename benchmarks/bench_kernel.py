@@ -10,7 +10,11 @@ times: on a shared machine the minimum of each and the median of the paired rati
 
 The baseline is what a user would otherwise write: the same equations with a plain-Python
 right-hand side under ``scipy.integrate.solve_ivp(method="RK45", max_step=dt)``
-(``tests/reference_model.py``, written independently of the kernel).
+(``tests/reference_model.py``, written independently of the kernel). Beside it, the release
+two-axle kernel on the same case in the same run (``release_baseline.py``: the kernel the
+issues' "today's kernel" figures were taken with), the machine factor against the machine of
+those figures, and the issues' per-step targets translated to this machine by that factor;
+the two-axle vehicle in 3-D (issue 15) is timed too.
 
 Run ``python benchmarks/bench_kernel.py`` (``--quick`` for the short CI version). Figures are
 printed as a table and written to ``benchmarks/results/kernel-<host>-<date>.json``.
@@ -32,6 +36,9 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from release_baseline import release_cost  # noqa: E402
 
 CASE = dict(
     speed_kmh=80.0,
@@ -78,8 +85,9 @@ def compile_times() -> dict[str, float]:
 STREAMS = ("bare", "measures", "driver")
 
 
-#: Vehicles of the kernel benchmark, side by side: the thesis truck (target <= 0.275 us per
-#: step with the measures, issue 14) and the five-axle tractor-semitrailer (<= 0.8 us).
+#: Vehicles of the kernel benchmark, side by side: the thesis truck (issue 14: no slower than
+#: the release kernel, 10 % allowed; 0.275 us per step on the reference machine) and the
+#: five-axle tractor-semitrailer (<= 0.8 us on the reference machine).
 VEHICLES = ("thesis-truck", "tractor-semitrailer-5axle")
 #: The benchmark's excitations on the five-axle vehicle: unbalance and run-out on the tractor's
 #: axles and the first trailer axle.
@@ -169,6 +177,30 @@ def kernel_cost(road, tire_model: str, duration_s: float, repeats: int,
     return out
 
 
+#: Per-step targets of issues 14 and 15 on the reference machine (us, foot-print tires): the
+#: thesis truck (0.25 us + 10 %), the five-axle tractor-semitrailer, the two-axle 3-D model.
+TARGETS_US = {"thesis-truck": 0.275, "tractor-semitrailer-5axle": 0.8, "3d-2axle": 0.6}
+
+
+def roll_cost(duration_s: float, repeats: int) -> dict[str, float]:
+    """Best CPU time per RK4 step of the thesis truck in 3-D (foot-print, two tracks of
+    ``medium-2t``, streamed measures with a driver channel: `bench_roll.kernel_args`)."""
+    from bench_roll import kernel_args as roll_args
+
+    from truckride_sweep.model import kernel
+
+    args, span = roll_args("3d", "footprint", duration_s, "thesis-truck")
+    acc = args[ACC_ARG].copy()
+    kernel.integrate(*args)
+    best = float("inf")
+    for _ in range(repeats):
+        args[ACC_ARG][:] = acc
+        t0 = time.thread_time()
+        kernel.integrate(*args)
+        best = min(best, time.thread_time() - t0)
+    return {"n_steps": span.n_steps, "us_per_step": best / span.n_steps * 1e6}
+
+
 def simulate_cost(road, duration_s: float, repeats: int) -> dict[str, float]:
     """Best-of-`repeats` wall times of one whole job: `simulate` without records (what a sweep
     without PSDs runs: the measures are streamed), with records, then its PSDs."""
@@ -250,6 +282,8 @@ def main(argv: list[str] | None = None) -> dict:
     fig["point"] = kernel_cost(road, "point", duration, repeats_kernel)
     fig["footprint_5axle"] = kernel_cost(road, "footprint", duration, repeats_kernel,
                                          vehicle=VEHICLES[1])
+    fig["footprint_3d"] = roll_cost(duration, repeats_kernel)
+    fig["release"] = release_cost(road, CASE, duration, repeats_kernel)
     fig["job"] = simulate_cost(road, duration, repeats)
     fig["scipy_rk45"] = scipy_baseline(road, 0.25 if ns.quick else 1.0)
     fp_m = fig["footprint"]["measures"]
@@ -272,6 +306,30 @@ def main(argv: list[str] | None = None) -> dict:
     f5 = fig["footprint_5axle"]
     for name, label in (("bare", "5-axle bare kernel"), ("measures", "5-axle with measures")):
         rows.append((f"{label}, us / RK4 step", f"{f5[name]['us_per_step']:.3f}", ""))
+    rows.append(("2-axle 3-D with measures, us / RK4 step",
+                 f"{fig['footprint_3d']['us_per_step']:.3f}", "two tracks"))
+    rel = fig["release"]
+    if "unavailable" in rel:
+        rows.append(("release kernel", "-", rel["unavailable"][:24]))
+    else:
+        factor = rel["footprint"]["machine_factor"]
+        rows += [
+            (f"release kernel ({rel['commit'][:7]}), us / RK4 step",
+             f"{rel['footprint']['us_per_step']:.3f}", f"{rel['point']['us_per_step']:.3f}"),
+            ("  machine factor vs reference machine", f"{factor:.2f}x",
+             f"{rel['point']['machine_factor']:.2f}x"),
+            ("thesis truck bare / release kernel",
+             f"{fp['bare']['us_per_step'] / rel['footprint']['us_per_step']:.2f}x",
+             f"{pt['bare']['us_per_step'] / rel['point']['us_per_step']:.2f}x"),
+            ("thesis truck measures / release kernel",
+             f"{fp['measures']['us_per_step'] / rel['footprint']['us_per_step']:.2f}x",
+             "target <= 1.10x"),
+        ]
+        for key, got in (("tractor-semitrailer-5axle", f5["measures"]["us_per_step"]),
+                         ("3d-2axle", fig["footprint_3d"]["us_per_step"])):
+            target = TARGETS_US[key] * factor
+            rows.append((f"  {key}: target here (us)", f"{target:.3f}",
+                         f"got {got:.3f} ({got / target:.2f}x)"))
     rows += [
         ("RK4 steps / s / core, with measures", f"{fp_m['steps_per_s']:.3e}",
          f"{pt['measures']['steps_per_s']:.3e}"),
