@@ -18,6 +18,7 @@ __all__ = [
     "DAMAGE_EXPONENT",
     "MIN_BINS",
     "PERCENTILE",
+    "WHEEL_PATHS",
     "aggregate_force",
     "axle_names",
     "bin_along_road",
@@ -47,25 +48,43 @@ def axle_names(n_axles: int) -> tuple[str, ...]:
     return tuple(f"axle{k + 1}" for k in range(n_axles))
 
 
-def spatial_measure_names(n_axles: int) -> list[str]:
-    """Metrics columns of `job_spatial`, in order."""
-    names = axle_names(n_axles)
-    return (["aggregate_p95_ratio", *[f"aggregate_p95_ratio_{a}" for a in names], "wsf",
-             "spatial_length_m", *[f"static_load_{a}_n" for a in names]])
+#: The wheel paths of a 3-D job (docs/spatial.md section 7), in the order of its tire sets.
+WHEEL_PATHS = ("left", "right")
 
 
-def spatial_measures_doc(n_axles: int) -> dict[str, str]:
+def _row_names(n_axles: int, wheels: tuple[str, ...] | None) -> list[str]:
+    """``axle1 ..`` or, with wheel paths, ``axle1_left, axle1_right, axle2_left ..``."""
+    if not wheels:
+        return list(axle_names(n_axles))
+    return [f"{a}_{w}" for a in axle_names(n_axles) for w in wheels]
+
+
+def spatial_measure_names(n_axles: int, wheels: tuple[str, ...] | None = None) -> list[str]:
+    """Metrics columns of `job_spatial`, in order; with `wheels` (a 3-D job's
+    `WHEEL_PATHS`) the per-path ratios and the per-wheel columns."""
+    rows = _row_names(n_axles, wheels)
+    paths = [f"aggregate_p95_ratio_{w}" for w in wheels or ()]
+    return (["aggregate_p95_ratio", *paths, *[f"aggregate_p95_ratio_{a}" for a in rows], "wsf",
+             "spatial_length_m", *[f"static_load_{a}_n" for a in rows]])
+
+
+def spatial_measures_doc(n_axles: int, wheels: tuple[str, ...] | None = None
+                         ) -> dict[str, str]:
     """Column -> "unit: description" of the spatial measures (as `metrics.MEASURES`)."""
     out = {"aggregate_p95_ratio":
            "1: 95th percentile over the road of the aggregate force sum_j F_j^4 (bins of the "
-           "road grid), divided by its static value sum_j P_j^4"}
-    for a in axle_names(n_axles):
+           "road grid), divided by its static value sum_j P_j^4"
+           + ("; in 3-D the larger of the two wheel paths'" if wheels else "")}
+    for w in wheels or ():
+        out[f"aggregate_p95_ratio_{w}"] = (
+            f"1: the same on the {w} wheel path alone (the {w} wheels of every axle)")
+    for a in _row_names(n_axles, wheels):
         out[f"aggregate_p95_ratio_{a}"] = (
             f"1: 95th percentile over the road of ({a} force / its static load)^4")
     out["wsf"] = ("1: weighted stress factor sum_j mean(F_j^4) / sum_j P_j^4 over the metric "
                   "window (Eisenmann 1 + 6 s^2 + 3 s^4 for a Gaussian force)")
     out["spatial_length_m"] = "m: road length of the bins every axle covers"
-    for a in axle_names(n_axles):
+    for a in _row_names(n_axles, wheels):
         out[f"static_load_{a}_n"] = f"N: static load of {a}, the reference of its ratios"
     return out
 
@@ -191,29 +210,36 @@ def gaussian_percentile_ratio(s: float, n: float = DAMAGE_EXPONENT,
 
 # --------------------------------------------------------------------------- one job
 def job_spatial(positions_m, forces_n, static_n, bin_m: float, *,
-                n: float = DAMAGE_EXPONENT) -> tuple[dict[str, np.ndarray], dict[str, float]]:
+                n: float = DAMAGE_EXPONENT, axles=None, wheels=None
+                ) -> tuple[dict[str, np.ndarray], dict[str, float]]:
     """The road-grid forces of one job and its spatial measures.
 
     Parameters
     ----------
-    positions_m : array_like, shape (n_axles, n_samples)
-        Road position of each axle's contact point at each sample of the metric window.
-    forces_n : array_like, shape (n_axles, n_samples)
-        Each axle's total tyre force (static included) at those samples.
-    static_n : array_like, shape (n_axles,)
+    positions_m : array_like, shape (n_rows, n_samples)
+        Road position of each axle's (or tire set's) contact point at each sample of the
+        metric window.
+    forces_n : array_like, shape (n_rows, n_samples)
+        Each row's total tyre force (static included) at those samples.
+    static_n : array_like, shape (n_rows,)
         Static loads.
     bin_m : float
         Bin length of the road grid (`bin_along_road`).
+    axles, wheels : sequence of str, optional
+        The axle (``axle1`` ...) and the wheel path (``"left"`` / ``"right"``, or None) of
+        each row: a 3-D job's tire sets (`SimulationResult.wheel_tracks`). Default: row j is
+        axle j + 1, one path (the pitch plane).
 
     Returns
     -------
     table : dict
-        Long-form columns ``axle`` (``axle1``..), ``x_m`` (bin centre) and ``force_n``: each
-        axle's bins wholly inside its own window.
+        Long-form columns ``axle``, ``wheel`` (the path, None in the pitch plane), ``x_m``
+        (bin centre) and ``force_n``: each row's bins wholly inside its own window.
     measures : dict
-        `spatial_measure_names` -> value: the aggregate and per-axle 95th-percentile ratios on
-        the bins every axle covers, the weighted stress factor of the time records, the road
-        length of the common bins and the static loads.
+        `spatial_measure_names` -> value: the aggregate and per-row 95th-percentile ratios on
+        the bins every row covers (with wheel paths: the aggregate of each path over its own
+        wheels, ``aggregate_p95_ratio`` the larger), the weighted stress factor of the time
+        records, the road length of the common bins and the static loads.
     """
     x = np.atleast_2d(np.asarray(positions_m, dtype=np.float64))
     p = np.atleast_2d(np.asarray(forces_n, dtype=np.float64))
@@ -222,15 +248,25 @@ def job_spatial(positions_m, forces_n, static_n, bin_m: float, *,
         raise InputError("positions_m and forces_n must be (n_axles, n_samples) and static_n "
                          "(n_axles,).")
     b = check_number(bin_m, "bin_m", "positive")
-    names = axle_names(p.shape[0])
+    row_axles = list(axles) if axles is not None else list(axle_names(p.shape[0]))
+    row_wheels = list(wheels) if wheels is not None else [None] * p.shape[0]
+    if len(row_axles) != p.shape[0] or len(row_wheels) != p.shape[0]:
+        raise InputError("axles and wheels must name every row of forces_n.")
+    paths = list(dict.fromkeys(w for w in row_wheels if w is not None))
+    if paths and None in row_wheels:
+        raise InputError("wheels must give a wheel path for every row or for none.")
+    names = [a if w is None else f"{a}_{w}" for a, w in zip(row_axles, row_wheels,
+                                                           strict=True)]
     ks, vals = [], []
     for j in range(p.shape[0]):
         k, v = bin_along_road(x[j], p[j], b)
         ks.append(k)
         vals.append(v)
     table = {
-        "axle": np.concatenate([np.full(k.size, a, dtype=object) for a, k in zip(names, ks,
-                                                                                 strict=True)]),
+        "axle": np.concatenate([np.full(k.size, a, dtype=object) for a, k in zip(
+            row_axles, ks, strict=True)]),
+        "wheel": np.concatenate([np.full(k.size, w, dtype=object) for w, k in zip(
+            row_wheels, ks, strict=True)]),
         "x_m": np.concatenate([(k + 0.5) * b for k in ks]),
         "force_n": np.concatenate(vals),
     }
@@ -238,10 +274,20 @@ def job_spatial(positions_m, forces_n, static_n, bin_m: float, *,
     out: dict[str, float] = {}
     if common.size == 0:
         out["aggregate_p95_ratio"] = math.nan
+        out.update({f"aggregate_p95_ratio_{w}": math.nan for w in paths})
         out.update({f"aggregate_p95_ratio_{a}": math.nan for a in names})
-    else:
+    elif not paths:
         out["aggregate_p95_ratio"] = percentile_ratio(aggregate_force(grid, n),
                                                       float(np.sum(ps ** n)))
+    else:
+        # Each wheel path is a line of the pavement of its own: its damage is the sum over
+        # the wheels that run on it, never mixed with the other path's.
+        on = {w: np.array([r == w for r in row_wheels]) for w in paths}
+        per_path = {w: percentile_ratio(aggregate_force(grid[on[w]], n),
+                                        float(np.sum(ps[on[w]] ** n))) for w in paths}
+        out["aggregate_p95_ratio"] = max(per_path.values())
+        out.update({f"aggregate_p95_ratio_{w}": v for w, v in per_path.items()})
+    if common.size > 0:
         for j, a in enumerate(names):
             out[f"aggregate_p95_ratio_{a}"] = percentile_ratio(aggregate_force(grid[j], n),
                                                                float(ps[j] ** n))

@@ -528,6 +528,40 @@ class SimulationResult:
         positions = x_last[None, :] + ahead[:, None]
         return positions, self.forces_n[:, s].copy(), self.static_loads_n.copy()
 
+    def wheel_tracks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...],
+                                    tuple[str | None, ...]]:
+        """Each tire set's road position, force and static load over the metric window, for
+        `measures.spatial.job_spatial` with wheel paths (docs/spatial.md section 7).
+
+        In the pitch plane the sets are the axles (`axle_tracks`, with no wheel path); in 3-D
+        each axle's left and right sets, each on its own wheel path: the force of one side's
+        tires and that side's static load (docs/model.md section 11). Positions as in
+        `axle_tracks` (a set stands where its axle does).
+
+        Returns
+        -------
+        positions_m, forces_n : ndarray, shape (n_sets, n_window)
+        static_n : ndarray, shape (n_sets,)
+        axles : tuple of str
+            The axle of each set (``axle1`` ...).
+        wheels : tuple
+            The wheel path of each set: ``"left"`` / ``"right"`` in 3-D, None in the pitch
+            plane.
+        """
+        if not self.model.is3d:
+            positions, forces, static = self.axle_tracks()
+            return (positions, forces, static,
+                    tuple(f"axle{k + 1}" for k in range(self.vehicle.n_axles)),
+                    (None,) * self.vehicle.n_axles)
+        self._need_channels("the wheel tracks")
+        s = slice(self.window_start, None)
+        x_last = self.params["x0_m"] + self.params["speed_kmh"] / 3.6 * self.t_s[s]
+        sets = self.model.tire_sets
+        positions = x_last[None, :] + np.array([t.x_ahead_m for t in sets])[:, None]
+        return (positions, self.wheel_forces_n[:, s].copy(),
+                np.array([t.load_n for t in sets]), tuple(f"axle{t.axle}" for t in sets),
+                tuple(t.side for t in sets))
+
     def psd(self, resolution_hz: float = 0.25, max_frequency_hz: float | None = None,
             driver_offset_m: float | None = None):
         """Welch PSDs over the metric window as a tidy table (`job_psds`): the front (axle 1)

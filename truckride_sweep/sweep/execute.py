@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import math
 import os
+import re
 import sys
 import time
 import warnings
@@ -31,6 +32,7 @@ from truckride_sweep.core.lock import LOCK_FILES, FolderLock
 from truckride_sweep.core.outdir import check_output_dir, os_error_cause, remove_created
 from truckride_sweep.measures.metrics import MEASURES, describe_measure, measure_names
 from truckride_sweep.measures.spatial import (
+    WHEEL_PATHS,
     job_spatial,
     spatial_measure_names,
     spatial_measures_doc,
@@ -76,7 +78,10 @@ PSD_SCHEMA = pa.schema(
     [("job_id", pa.string()), ("channel", pa.string()), ("frequency_hz", pa.float64()),
      ("psd", pa.float64())]
 )
-#: Forces along the road (docs/spatial.md); ``wheel`` is null in the pitch plane.
+#: Per-axle (pitch plane) and per-wheel (3-D) ratio columns of the spatial measures.
+_AXLE_RATIO = re.compile(r"aggregate_p95_ratio_axle\d+(_left|_right)?")
+#: Forces along the road (docs/spatial.md); ``wheel`` (the wheel path) is null in the pitch
+#: plane.
 SPATIAL_SCHEMA = pa.schema(
     [("job_id", pa.string()), ("axle", pa.string()), ("wheel", pa.string()),
      ("x_m", pa.float64()), ("force_n", pa.float64())]
@@ -164,10 +169,11 @@ def job_tables(
                                 max_frequency_hz=psd_max_frequency_hz)
         spatial_df = None
         if bin_m is not None:
-            table, spatial_measures = job_spatial(*result.axle_tracks(), float(bin_m))
+            positions, forces, static, axles, wheels = result.wheel_tracks()
+            table, spatial_measures = job_spatial(positions, forces, static, float(bin_m),
+                                                  axles=axles, wheels=wheels)
             measures.update(spatial_measures)
             spatial_df = pd.DataFrame({"job_id": job["job_id"], **table})
-            spatial_df.insert(2, "wheel", None)
     except (InputError, SimulationError) as exc:
         return {"job_id": job["job_id"], "status": "failed", "error": str(exc)}, None, None
     except Exception as exc:  # noqa: BLE001 - a sweep must survive any single job
@@ -694,10 +700,16 @@ def consolidate(
     spatial = "spatial_bin_m" in plan.jobs.columns
     described = dict(MEASURES)
     if spatial:
-        # A sweep of several vehicles: the columns of the one with the most axles.
-        n_axles = sum(1 for c in results.columns if c.startswith("aggregate_p95_ratio_axle"))
-        measure_cols += spatial_measure_names(n_axles)
-        described.update(spatial_measures_doc(n_axles))
+        # A sweep of several vehicles: the columns of the one with the most axles, in the
+        # pitch plane and (per wheel path) in 3-D.
+        per_row = [c for c in results.columns if _AXLE_RATIO.fullmatch(c)]
+        n_axles = sum(1 for c in per_row if not c.endswith(WHEEL_PATHS))
+        n_axles_3d = sum(1 for c in per_row if c.endswith(f"_{WHEEL_PATHS[0]}"))
+        for n, wheels in ((n_axles, None), (n_axles_3d, WHEEL_PATHS)):
+            if n or (wheels is None and not n_axles_3d):
+                measure_cols += [c for c in spatial_measure_names(n, wheels)
+                                 if c not in measure_cols]
+                described.update(spatial_measures_doc(n, wheels))
     extra = sorted(c for c in results.columns
                    if c not in measure_cols and c not in ("status", "error", "psd_key", "_seq"))
     jobs = plan.jobs.drop(columns=["simulated_s"]).reset_index(drop=True)

@@ -28,14 +28,17 @@ from truckride_sweep.sweep.results import slug
 #: Lags of the autocorrelations in Bartlett's bound for independent patterns, at most this
 #: many metres (a few correlation lengths of a tire force at highway speed).
 MAX_LAG_M = 20.0
-_AXLE_RE = re.compile(r"^axle(\d+)$")
+_AXLE_RE = re.compile(r"^axle(\d+)(?:_(left|right))?$")
+#: Order of the wheel paths of a 3-D job (None: the pitch plane's single path).
+_PATH_ORDER = {None: 0, "left": 1, "right": 2}
 
 
 @dataclass
 class FleetResult:
     """What `group_fleet` found for one group."""
 
-    #: One row per road: jobs, bins, length, the fleet's 95th-percentile ratio, WSF and
+    #: One row per road (in 3-D per road and wheel path, ``wheel``; None in the pitch
+    #: plane): jobs, bins, length, the fleet's 95th-percentile ratio, WSF and
     #: concentration (95th percentile over the mean).
     fleet: pd.DataFrame
     #: The fleet aggregate force along each road over its static value: road, x_m,
@@ -49,8 +52,30 @@ class FleetResult:
 
 
 def axle_order(names) -> list[str]:
-    """Axle names ``axle1..axleN`` in number order."""
-    return sorted(set(names), key=lambda a: int(_AXLE_RE.match(a).group(1)))
+    """Axle names ``axle1..axleN`` (in 3-D ``axle1_left, axle1_right, ..``) in number
+    order."""
+    def key(a):
+        m = _AXLE_RE.match(a)
+        return int(m.group(1)), _PATH_ORDER[m.group(2)]
+    return sorted(set(names), key=key)
+
+
+def path_of(name: str) -> str | None:
+    """The wheel path of a pattern column (``axle2_left`` -> ``"left"``; ``axle2`` -> None)."""
+    return _AXLE_RE.match(name).group(2)
+
+
+def _paths(columns) -> list[str | None]:
+    """The wheel paths among a pattern's columns, in order."""
+    return sorted({path_of(c) for c in columns}, key=_PATH_ORDER.__getitem__)
+
+
+def _path_aggregate(pattern: np.ndarray, columns) -> np.ndarray:
+    """The aggregate force of a pattern (rows: its columns) with each wheel path summed over
+    its own wheels and the paths one after the other (pooled)."""
+    cols = list(columns)
+    return np.concatenate([aggregate_force(pattern[[path_of(c) == w for c in cols]])
+                           for w in _paths(cols)])
 
 
 def job_weights(df: pd.DataFrame, weights: dict[str, list] | None) -> np.ndarray:
@@ -74,8 +99,13 @@ def job_weights(df: pd.DataFrame, weights: dict[str, list] | None) -> np.ndarray
 
 
 def _patterns(spatial: pd.DataFrame, bin_m: float) -> dict[str, pd.DataFrame]:
-    """job_id -> its forces on the road grid, bins (index k) by axles (columns)."""
+    """job_id -> its forces on the road grid, bins (index k) by axles (columns; in 3-D by
+    wheels, ``axle1_left`` ...)."""
     s = spatial.assign(k=np.rint(spatial["x_m"].to_numpy() / bin_m - 0.5).astype(np.int64))
+    if "wheel" in s.columns and s["wheel"].notna().any():
+        wheel = s["wheel"].astype(object)
+        s = s.assign(axle=np.where(wheel.notna(), s["axle"] + "_" + wheel.fillna(""),
+                                   s["axle"]))
     out = {}
     for jid, g in s.groupby("job_id", sort=False):
         wide = g.pivot(index="k", columns="axle", values="force_n")
@@ -127,28 +157,34 @@ def group_fleet(df: pd.DataFrame, spatial: pd.DataFrame, factors: list[tuple[str
         road = str(jobs["road"].iloc[0])
         if k.size == 0 or not np.all(np.isfinite(w)) or w.sum() <= 0:
             continue
-        forces = [patterns[j].loc[k].to_numpy().T for j in ids]
-        statics = [_statics(jobs.loc[i], patterns[j].columns) for i, j in zip(
-            jobs.index, ids, strict=True)]
-        agg, static = fleet_aggregate(forces, statics, w)
-        ratio = agg / static
-        fleet_rows.append({
-            "road": road, "road_sha256": sha, "n_jobs": len(ids),
-            "weights": "equal" if not weights else "[fleet] weights",
-            "n_bins": int(k.size), "x_from_m": float(k[0] * bin_m),
-            "x_to_m": float((k[-1] + 1) * bin_m),
-            "aggregate_p95_ratio": percentile_ratio(agg, static),
-            "wsf_road": float(ratio.mean()),
-            "p95_over_mean": float(np.percentile(agg, 95.0) / agg.mean()),
-            "x_peak_m": float((k[int(np.argmax(agg))] + 0.5) * bin_m),
-        })
-        along.append(pd.DataFrame({"road": road, "x_m": (k.to_numpy() + 0.5) * bin_m,
-                                   "aggregate_ratio": ratio}))
+        # Each wheel path (in 3-D; the pitch plane has one) is a line of the pavement of its
+        # own: its fleet aggregate sums the wheels that run on it.
+        for path in _paths(c for j in ids for c in patterns[j].columns):
+            cols = [[c for c in patterns[j].columns if path_of(c) == path] for j in ids]
+            forces = [patterns[j].loc[k, c].to_numpy().T for j, c in zip(ids, cols,
+                                                                         strict=True)]
+            statics = [_statics(jobs.loc[i], c) for i, c in zip(jobs.index, cols,
+                                                                strict=True)]
+            agg, static = fleet_aggregate(forces, statics, w)
+            ratio = agg / static
+            fleet_rows.append({
+                "road": road, "road_sha256": sha, "wheel": path, "n_jobs": len(ids),
+                "weights": "equal" if not weights else "[fleet] weights",
+                "n_bins": int(k.size), "x_from_m": float(k[0] * bin_m),
+                "x_to_m": float((k[-1] + 1) * bin_m),
+                "aggregate_p95_ratio": percentile_ratio(agg, static),
+                "wsf_road": float(ratio.mean()),
+                "p95_over_mean": float(np.percentile(agg, 95.0) / agg.mean()),
+                "x_peak_m": float((k[int(np.argmax(agg))] + 0.5) * bin_m),
+            })
+            along.append(pd.DataFrame({"road": road, "wheel": path,
+                                       "x_m": (k.to_numpy() + 0.5) * bin_m,
+                                       "aggregate_ratio": ratio}))
     pairs, factor_levels = _pairs(df, patterns, factors, bin_m)
     return FleetResult(
         fleet=pd.DataFrame(fleet_rows),
         along=pd.concat(along, ignore_index=True) if along else pd.DataFrame(
-            columns=["road", "x_m", "aggregate_ratio"]),
+            columns=["road", "wheel", "x_m", "aggregate_ratio"]),
         pairs=pairs, factors=factor_levels)
 
 
@@ -190,7 +226,10 @@ def _pairs(df: pd.DataFrame, patterns: dict[str, pd.DataFrame],
                     if k.size < 4:
                         continue
                     fa, fb = pa.loc[k].to_numpy().T, pb.loc[k].to_numpy().T
-                    aa, ab = aggregate_force(fa), aggregate_force(fb)
+                    aa = _path_aggregate(fa, pa.columns)
+                    ab = _path_aggregate(fb, pb.columns)
+                    if aa.shape != ab.shape:
+                        continue  # a pitch-plane job beside a 3-D one: no common pattern
                     row = {"axis": label, "context": ctx_label,
                            "road": str(sel["road"].iloc[0]),
                            "level_a": level_label(f, a), "level_b": level_label(f, b),
@@ -214,8 +253,10 @@ def fleet_figures(result: FleetResult, gname: str) -> dict[str, Any]:
     with several realizations (replicates) is drawn for its first; the repeatability of
     replicates is their mean."""
     out: dict[str, Any] = {}
-    for _, f in result.fleet.drop_duplicates("road").iterrows():
-        a = result.along[result.along["road"] == f["road"]]
+    along_path = result.along["wheel"].fillna("").astype(str)
+    for _, f in result.fleet.drop_duplicates(["road", "wheel"]).iterrows():
+        path = "" if pd.isna(f["wheel"]) else str(f["wheel"])
+        a = result.along[(result.along["road"] == f["road"]) & (along_path == path)]
         a = a.iloc[:int(f["n_bins"])]  # the first realization's bins
         fig = new_figure(11, 3.8)
         ax = fig.subplots()
@@ -229,9 +270,10 @@ def fleet_figures(result: FleetResult, gname: str) -> dict[str, Any]:
         ax.set_ylabel("sum of F^4 / static (1)")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8, loc="upper right")
-        fig.suptitle(f"{gname}: aggregate fourth-power force along road {f['road']} "
+        on = f", {path} wheel path" if path else ""
+        fig.suptitle(f"{gname}: aggregate fourth-power force along road {f['road']}{on} "
                      f"({int(f['n_jobs'])} jobs, {f['weights']} weights)")
-        out[f"spatial_aggregate_{slug(f['road'])}"] = fig
+        out[f"spatial_aggregate_{slug(f['road'])}{'_' + path if path else ''}"] = fig
     p = result.pairs
     for label, (names, levels) in result.factors.items():
         sel = p[(p["axis"] == label) & (p["rank_a"] == 0)] if len(p) else p
@@ -274,7 +316,8 @@ def fleet_note(gname: str, result: FleetResult) -> str:
                      f"force {r.min():.3g} to {r.max():.3g} x static")
         fl = fl.iloc[:0]
     for _, f in fl.iterrows():
-        parts.append(f"{f['road']}: 95th percentile of the fleet aggregate force "
+        on = "" if pd.isna(f["wheel"]) else f" ({f['wheel']} wheel path)"
+        parts.append(f"{f['road']}{on}: 95th percentile of the fleet aggregate force "
                      f"{f['aggregate_p95_ratio']:.3g} x static over "
                      f"{f['x_to_m'] - f['x_from_m']:.0f} m ({int(f['n_jobs'])} jobs), "
                      f"WSF {f['wsf_road']:.3g}")
