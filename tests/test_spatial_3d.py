@@ -8,7 +8,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from typer.testing import CliRunner
 
+from truckride_sweep.cli import app
 from truckride_sweep.measures.spatial import job_spatial, spatial_measure_names
 from truckride_sweep.model.simulate import simulate
 from truckride_sweep.model.vehicle import get_preset
@@ -131,9 +133,10 @@ unbalance_phase_axle2_right_deg = 180.0
 
 def test_a_3d_sweep_has_wheel_paths_in_its_tables_and_fleet(tmp_path):
     """A two-job 3-D sweep with forces along the road: spatial.parquet holds each wheel's
-    bins with its path, the metrics hold the per-path and per-wheel columns, and the fleet
-    table has one row per wheel path whose ratio equals the one recomputed from the Parquet
-    files with pandas (each path's wheels only; 1e-12)."""
+    bins with its path, the metrics hold the per-path and per-wheel columns, the fleet table
+    has one row per wheel path whose ratio equals the one recomputed from the Parquet files
+    with pandas (each path's wheels only; 1e-12), and `sweep report` shows both paths with a
+    figure each."""
     out = tmp_path / "sp3"
     run_sweep(make_plan(parse_spec(SPEC_3D)), out, n_jobs=1, progress=False)
     s = pd.read_parquet(out / "spatial.parquet")
@@ -156,3 +159,9 @@ def test_a_3d_sweep_has_wheel_paths_in_its_tables_and_fleet(tmp_path):
         assert fleet.loc[w, "n_bins"] == len(ratio)
         assert fleet.loc[w, "aggregate_p95_ratio"] == pytest.approx(
             np.percentile(ratio, 95.0), rel=1e-12)
+    res = CliRunner().invoke(app, ["report", str(out)])
+    assert res.exit_code == 0, res.output
+    html = (out / "report.html").read_text()
+    for w in ("left", "right"):
+        assert f"medium-2t ({w} wheel path)" in html
+        assert f"spatial_aggregate_medium-2t_{w}" in html

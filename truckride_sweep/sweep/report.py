@@ -229,6 +229,14 @@ def header(col: str) -> str:
 
 
 # --------------------------------------------------------------------------- the page
+
+def _road_and_path(row: pd.Series) -> str:
+    """A fleet row's road, with its wheel path in 3-D (docs/spatial.md section 7)."""
+    wheel = row.get("wheel")
+    return str(row["road"]) if wheel is None or pd.isna(wheel) else (
+        f"{row['road']} ({wheel} wheel path)")
+
+
 class _Page:
     """The report's sections, in order, and its table of contents."""
 
@@ -438,7 +446,7 @@ class _Page:
                 ("aggregate_p95_ratio", "95th pct / static (1)"), ("wsf_road", "WSF (1)"),
                 ("p95_over_mean", "95th pct / mean (1)"), ("x_peak_m", "peak at (m)")]
         rows = [({"data-road": str(r["road"])},
-                 [esc(r["road"]), str(int(r["n_jobs"])), esc(r["weights"]),
+                 [esc(_road_and_path(r)), str(int(r["n_jobs"])), esc(r["weights"]),
                   str(int(r["n_bins"]))] + [num(r[c]) for c, _ in cols[4:]])
                 for _, r in fleet.iterrows()]
         body = ("<p>The group's jobs on one road as a fleet: at each bin of the road grid the "
