@@ -1,7 +1,8 @@
-"""Two-track synthetic roads: the coherence models against an independent computation, the
-synthetic pairs against their model (tolerances from the estimators' sampling distributions),
-the coherence scale, and the shipped two-track roads (left track = the single-track road, bit
-for bit; regeneration from the sidecars)."""
+"""Two-track and several-track synthetic roads: the coherence models against an independent
+computation, the synthetic pairs against their model (tolerances from the estimators' sampling
+distributions), the coherence scale, the shipped two-track roads (left track = the
+single-track road, bit for bit; regeneration from the sidecars), and every pair of a
+several-track road against its separation's coherence."""
 
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from truckride_sweep.roads.shipped import (
 )
 from truckride_sweep.roads.synthesis import (
     synthesize_iso8608,
+    synthesize_iso8608_tracks,
     synthesize_iso8608_two_track,
     synthesize_road,
 )
@@ -322,3 +324,85 @@ def test_coherence_table_bias_and_spread_against_monte_carlo():
     ratio = spread / first["sd_msc"].to_numpy()
     assert np.all((ratio > 0.5) & (ratio < 1.5)), ratio
     assert first["expected_msc"].iloc[-1] == pytest.approx(1 / n_d, rel=1e-9)
+
+
+# --------------------------------------------------------------------------- several tracks
+#: Four tracks: separations 2.0, 0.7, 1.3, 1.4, 0.6 and 0.7 m between their pairs.
+OFFSETS = [1.0, -1.0, 0.3, -0.4]
+
+
+def test_several_tracks_keep_the_one_and_two_track_roads_bit_for_bit():
+    """The first track drawn is the one-track road and the second the two-track road's right
+    track (B = |y1 - y0|), bit for bit; through `synthesize_road` with a target RI too, where
+    the tracks at +1 and -1 m of the shipped medium's settings are medium and medium-2t."""
+    kw = dict(length_m=600.0, seed=5, road_class="C", spacing_m=DX)
+    many = synthesize_iso8608_tracks(track_offsets_m=OFFSETS, **kw)
+    assert list(many.track_offsets_m) == sorted(OFFSETS)
+    np.testing.assert_array_equal(many.elevation_at(1.0), synthesize_iso8608(**kw).elevation_m)
+    np.testing.assert_array_equal(many.elevation_at(-1.0), synthesize_iso8608_two_track(
+        track_width_m=2.0, **kw).right_m)
+    settings = dict(shipped_road_info("medium-2t")["generation"])
+    del settings["tracks"], settings["track_width_m"]
+    road = synthesize_road({**settings, "track_offsets_m": [1.0, -1.0, 1.0325, -1.0325]})
+    np.testing.assert_array_equal(road.elevation_at(1.0), load_road("medium").elevation_m)
+    np.testing.assert_array_equal(road.elevation_at(-1.0), load_road("medium-2t").right_m)
+    assert road.metadata["track_offsets_drawn_m"] == [1.0, -1.0, 1.0325, -1.0325]
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "model"),
+    [({"coherence": "isotropic"}, lambda n, b: coherence_gamma(n, b)),
+     ({"coherence": "exponential", "coherence_rho": 3.6},
+      lambda n, b: coherence_gamma(n, b, "exponential", rho=3.6)),
+     ({"coherence": "isotropic", "coherence_scale": 0.5},
+      lambda n, b: coherence_gamma(n, b, scale=0.5))],
+)
+def test_every_pair_of_several_tracks_has_its_coherence(kwargs, model):
+    """16 realisations of 2 km on four tracks (class C): for each of the six pairs, in each
+    octave band the mean normalised co-spectrum equals the model's PSD-weighted gamma at the
+    pair's separation within 4 standard errors of the mean, and the tracks have one PSD (band
+    power ratio 1 within 4 standard errors), as for two tracks."""
+    pairs = [(i, j) for i in range(4) for j in range(i + 1, 4)]
+    co = {p: [] for p in pairs}
+    ratio = {p: [] for p in pairs}
+    for r in range(16):
+        road = synthesize_iso8608_tracks(length_m=2000, seed=300 + r, track_offsets_m=OFFSETS,
+                                         road_class="C", spacing_m=DX, **kwargs)
+        z = [road.elevation_at(y) for y in OFFSETS]
+        for i, j in pairs:
+            n, c, q = _band_estimates(z[i], z[j])
+            co[(i, j)].append(c)
+            ratio[(i, j)].append(q)
+    for i, j in pairs:
+        b = abs(OFFSETS[i] - OFFSETS[j])
+        c, q = np.array(co[(i, j)]), np.array(ratio[(i, j)])
+        expect = _model_bands(n, lambda v, b=b: model(v, b))
+        se = c.std(axis=0, ddof=1) / 4.0
+        assert np.all(np.abs(c.mean(axis=0) - expect) < 4 * se + 1e-12), (i, j, c.mean(axis=0),
+                                                                          expect)
+        assert np.all(np.abs(q.mean(axis=0) - 1.0) < 4 * q.std(axis=0, ddof=1) / 4.0), (i, j)
+
+
+def test_tracks_a_centimetre_apart_are_finite_and_nearly_identical():
+    """Two tracks 1 cm apart beside a third make the coherence matrix nearly singular: every
+    track stays finite, and the close pair differs by less than 2 % of its rms (isotropic
+    gamma at B = 1 cm is above 0.98 over the band, so the rms difference is about
+    sqrt(2 (1 - gamma)) < 0.2 of the rms at worst in the top band, far less overall)."""
+    road = synthesize_iso8608_tracks(length_m=800, seed=9, road_class="C", spacing_m=DX,
+                                     track_offsets_m=[1.0, -1.0, 0.99])
+    a, b = road.elevation_at(1.0), road.elevation_at(0.99)
+    assert np.all(np.isfinite(road.tracks_m))
+    assert np.std(a - b) < 0.02 * np.std(a)
+
+
+@pytest.mark.parametrize(("settings", "match"), [
+    ({"track_offsets_m": [1.0]}, "two or more different"),
+    ({"track_offsets_m": [1.0, 1.0]}, "two or more different"),
+    ({"track_offsets_m": [1.0, "left"]}, "list of lateral offsets"),
+    ({"track_offsets_m": [1.0, -1.0], "track_width_m": 2.0}, "not both"),
+    ({"track_offsets_m": [1.0, -1.0], "tracks": 3}, "does not match"),
+    ({"track_offsets_m": [1.0, -1.0], "coherence": "ammon"}, "is not a model"),
+])
+def test_several_tracks_bad_settings(settings, match):
+    with pytest.raises(InputError, match=match):
+        synthesize_road({"length_m": 300.0, "seed": 1, "road_class": "B", **settings})

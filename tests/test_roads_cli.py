@@ -289,3 +289,26 @@ def test_roads_generate_two_tracks_prints_both_tracks_and_their_coherence(tmp_pa
     assert len(_rows(res.output, "iso8608-C-4-2t")) == 2
     assert "tracks 1.9 m apart" in res.output and "against the isotropic model:" in res.output
     assert len(_coherence_rows(res.output)) == 7
+
+
+def test_roads_generate_several_tracks(tmp_path):
+    """--track-offsets-m writes a road with a track at each offset whose first track is the
+    one-track road of the same options (bit for bit, read back from Parquet); a bad offset
+    or a mix with --tracks 2 is one sentence and exit code 2."""
+    common = ["--class", "C", "--length-m", "400", "--seed", "6"]
+    res = _run("generate", *common, "--track-offsets-m", "1.0,-1.0,0.4",
+               "-o", str(tmp_path / "m.parquet"))
+    assert res.exit_code == 0, res.output
+    assert len(_rows(res.output, "iso8608-C-6-3t")) == 3
+    one = _run("generate", *common, "-o", str(tmp_path / "one.parquet"))
+    assert one.exit_code == 0, one.output
+    many = load_road(tmp_path / "m.parquet")
+    assert list(many.track_offsets_m) == [-1.0, 0.4, 1.0]
+    np.testing.assert_array_equal(many.elevation_at(1.0),
+                                  load_road(tmp_path / "one.parquet").elevation_m)
+    for extra, match in ((["--track-offsets-m", "1.0,x"], "--track-offsets-m expects"),
+                         (["--track-offsets-m", "1,-1", "--tracks", "2", "--track-width-m", "2"],
+                          "not both")):
+        bad = _run("generate", *common, *extra, "-o", str(tmp_path / "bad.parquet"))
+        assert bad.exit_code == 2 and match in bad.output, bad.output
+        assert not (tmp_path / "bad.parquet").exists()

@@ -154,14 +154,14 @@ TRACK_WIDTH_HELP = ("Track width (m) of a left/right file that does not state it
                     "file, take the wheel paths at v = -B/2 and +B/2.")
 
 
-def _offsets(text: str | None) -> list[float] | None:
-    """Comma-separated lateral offsets (m) of the command line."""
+def _offsets(text: str | None, option: str = "--offsets") -> list[float] | None:
+    """Comma-separated lateral offsets (m) of the command line option `option`."""
     if text is None:
         return None
     try:
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise InputError(f"--offsets expects comma-separated offsets in m, got {text!r}.") from None
+        raise InputError(f"{option} expects comma-separated offsets in m, got {text!r}.") from None
 
 
 @roads_app.command("show")
@@ -341,9 +341,14 @@ def roads_generate_cmd(
     coherence_rho: float = typer.Option(
         None, help="Two tracks: decay constant of the exponential model."
     ),
+    track_offsets_m: str = typer.Option(
+        None, help="Several tracks at these lateral offsets (m, positive left, comma-separated; "
+        "the first is the one-track road), e.g. 1.0,-1.0,1.0325,-1.0325."
+    ),
 ) -> None:
     """Generate an ISO 8608 random profile, optionally scaled to a target RI or IRI; with
-    --tracks 2, a left and a right track with a published coherence between them."""
+    --tracks 2, a left and a right track with a published coherence between them; with
+    --track-offsets-m, a track at each offset with that coherence between every two."""
     from truckride_sweep.roads.io import write_road
     from truckride_sweep.roads.roughness import format_summary_table, track_summaries
     from truckride_sweep.roads.synthesis import synthesize_road
@@ -360,7 +365,14 @@ def roads_generate_cmd(
                 "target_iri_mkm": target_iri}
     two_track = {"track_width_m": track_width_m, "coherence": coherence,
                  "coherence_scale": coherence_scale, "coherence_rho": coherence_rho}
-    if tracks == 2:
+    if track_offsets_m is not None:
+        if tracks != 1 or track_width_m is not None:
+            raise InputError("give --track-offsets-m or --tracks 2 with --track-width-m, not "
+                             "both.")
+        settings.update(track_offsets_m=_offsets(track_offsets_m, "--track-offsets-m"),
+                        coherence=coherence,
+                        coherence_scale=coherence_scale, coherence_rho=coherence_rho)
+    elif tracks == 2:
         settings.update(tracks=2, **two_track)
     elif tracks != 1:
         raise InputError(f"--tracks must be 1 or 2, not {tracks}.")

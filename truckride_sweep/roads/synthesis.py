@@ -1,6 +1,6 @@
-"""Synthetic roads: random ISO 8608 profiles on one track or on two coherent tracks, and the
-one place that builds a synthetic road from its settings (shipped roads, replicate
-realizations and ``sweep roads generate``)."""
+"""Synthetic roads: random ISO 8608 profiles on one track, on two coherent tracks or on any
+number of tracks at given lateral offsets, and the one place that builds a synthetic road
+from its settings (shipped roads, replicate realizations and ``sweep roads generate``)."""
 
 from __future__ import annotations
 
@@ -23,21 +23,28 @@ from truckride_sweep.roads.roughness import (
     ISO8608_N_MAX_CPM,
     ISO8608_N_MIN_CPM,
     ISO8608_WAVINESS,
+    iri_mkm,
     iso8608_class,
     iso8608_gd_n0,
     iso8608_psd_m3,
+    roughness_index_mkm,
+    scale_profile,
     scale_to_iri,
     scale_to_ri,
 )
 
 #: Default sample spacing of a synthetic profile (m).
 DEFAULT_SPACING_M = 0.05
-#: Keys of a synthetic road's settings (see `synthesize_road`).
 #: Keys of a two-track synthetic road (see `synthesize_iso8608_two_track`).
 TWO_TRACK_KEYS = ("tracks", "track_width_m", "coherence", "coherence_scale", "coherence_rho")
+#: Keys of a synthetic road's settings (see `synthesize_road`); ``track_offsets_m`` makes a
+#: road of several tracks (`synthesize_iso8608_tracks`).
 SETTINGS_KEYS = ("length_m", "seed", "road_class", "gd_n0_m3", "synthesis_gd_n0_m3",
                  "spacing_m", "waviness", "n_min_cpm", "n_max_cpm", "target_ri_mkm",
-                 "target_iri_mkm", *TWO_TRACK_KEYS)
+                 "target_iri_mkm", *TWO_TRACK_KEYS, "track_offsets_m")
+#: Below this, a diagonal entry of the coherence matrix's Cholesky factor is taken as zero:
+#: the track adds nothing independent of those before it (two tracks a few cm apart).
+_CHOLESKY_FLOOR = 1e-12
 
 
 def synthesize_iso8608(
@@ -159,6 +166,117 @@ def synthesize_iso8608_two_track(
         meta["coherence_rho"] = float(coherence_rho)
     return RoadProfile.two_track(name or f"{lines.default_name}-2t", lines.spacing_m, left,
                                  right, width, metadata=meta)
+
+
+def synthesize_iso8608_tracks(
+    *,
+    length_m: float,
+    seed: int,
+    track_offsets_m,
+    coherence: str = DEFAULT_COHERENCE,
+    coherence_scale: float = 1.0,
+    coherence_rho: float | None = None,
+    road_class: str | None = None,
+    gd_n0_m3: float | None = None,
+    spacing_m: float = DEFAULT_SPACING_M,
+    waviness: float = ISO8608_WAVINESS,
+    n_min_cpm: float = ISO8608_N_MIN_CPM,
+    n_max_cpm: float = ISO8608_N_MAX_CPM,
+    name: str | None = None,
+) -> RoadProfile:
+    """Random road on k >= 2 tracks at the lateral offsets ``track_offsets_m`` (m, positive
+    left, in the order given) with a published coherence between every two of them
+    (docs/model.md section 5.1).
+
+    At every wavenumber line n_k the tracks' complex amplitudes are ``Z = L(n_k) xi``: ``xi``
+    k independent lines of the ISO 8608 PSD (the first the one-track road's, the others drawn
+    from the same generator after it, in turn) and ``L`` the lower-triangular (Cholesky)
+    factor of the coherence matrix ``Gamma_ij = gamma(n_k, |y_i - y_j|)``
+    (`coherence.coherence_gamma`, times ``coherence_scale``; 1 on the diagonal). Every track
+    then has the PSD Gd, and tracks i and j the cross-spectrum ``gamma(n, |y_i - y_j|) Gd``.
+    Gamma is positive semi-definite for the isotropic and exponential models (each is the
+    lateral correlation of a homogeneous random surface, Dodds & Robson 1973; Bogsjo 2008)
+    and for the constant one, and so is its scaled form ``c Gamma + (1 - c) I``; tracks a
+    few cm apart make it nearly singular, so a factor's diagonal entry below
+    `_CHOLESKY_FLOOR` counts as zero (that track adds no independent part).
+
+    Being triangular, the construction keeps what came before: the track at
+    ``track_offsets_m[0]`` is `synthesize_iso8608` of the same arguments, bit for bit, and the
+    one at ``track_offsets_m[1]`` is the right track of `synthesize_iso8608_two_track` with
+    ``B = |y_1 - y_0|``, bit for bit (``Z_1 = g Z_0 + sqrt(1 - g^2) xi_1``). So listing
+    ``+1.0, -1.0`` first gives a road that contains the two-track road of B = 2 m.
+
+    Parameters
+    ----------
+    track_offsets_m : sequence of float
+        The tracks' lateral offsets (m, positive left): at least two, all different. The road
+        stores them in ascending order; the order given sets which track is which draw.
+    coherence, coherence_scale, coherence_rho
+        As `synthesize_iso8608_two_track`.
+    Other parameters
+        As `synthesize_iso8608`.
+    """
+    lines = _Lines(length_m=length_m, seed=seed, road_class=road_class, gd_n0_m3=gd_n0_m3,
+                   spacing_m=spacing_m, waviness=waviness, n_min_cpm=n_min_cpm,
+                   n_max_cpm=n_max_cpm)
+    try:
+        ys = [float(v) for v in track_offsets_m]
+    except (TypeError, ValueError):
+        raise InputError("track_offsets_m must be a list of lateral offsets in m, e.g. "
+                         "[1.0, -1.0, 0.919, -0.919].") from None
+    if len(ys) < 2 or not all(math.isfinite(v) for v in ys) or len(set(ys)) != len(ys):
+        raise InputError(f"track_offsets_m {ys} must hold two or more different finite "
+                         "offsets (m); give one track without it.")
+    if coherence not in COHERENCE_MODELS:
+        raise InputError(f"coherence {coherence!r} is not a model; use one of "
+                         f"{', '.join(COHERENCE_MODELS)}.")
+    k_tr = len(ys)
+    band = lines.band
+    xi = [lines.coeffs] + [lines.more_coefficients() for _ in range(k_tr - 1)]
+    # lower[i][j]: the factor's entry (i, j) at every line (zero outside the band, where the
+    # amplitudes are zero anyway), built column by column; entries (1, 0) and (1, 1) are
+    # computed exactly as the two-track road computes g and sqrt(1 - g^2).
+    lower = [[None] * k_tr for _ in range(k_tr)]
+    lower[0][0] = np.ones(lines.n_k.size)
+    for i in range(1, k_tr):
+        for j in range(i + 1):
+            if i == j:
+                s = 1.0 - sum(lower[i][m] * lower[i][m] for m in range(j))
+                lower[i][i] = np.sqrt(np.maximum(0.0, s))
+                continue
+            gamma = np.zeros(lines.n_k.size)
+            gamma[band] = coherence_gamma(lines.n_k[band], abs(ys[i] - ys[j]), coherence,
+                                          waviness=lines.waviness, rho=coherence_rho,
+                                          scale=coherence_scale)
+            if j == 0:
+                lower[i][0] = gamma
+                continue
+            s = gamma - sum(lower[i][m] * lower[j][m] for m in range(j))
+            d = lower[j][j]
+            lower[i][j] = np.where(d > _CHOLESKY_FLOOR, s / np.where(d > 0.0, d, 1.0), 0.0)
+    rows = []
+    for i in range(k_tr):
+        if i == 0:
+            rows.append(lines.profile(lines.coeffs))
+            continue
+        z = lower[i][0] * xi[0]
+        for j in range(1, i + 1):
+            z = z + lower[i][j] * xi[j]
+        rows.append(lines.profile(z))
+    order = np.argsort(ys)
+    meta = {
+        **lines.meta,
+        "generator": "truckride_sweep.roads.synthesis.synthesize_iso8608_tracks",
+        "track_offsets_drawn_m": ys,
+        "coherence": coherence,
+        "coherence_scale": float(coherence_scale),
+        "coherence_source": COHERENCE_SOURCES[coherence],
+    }
+    if coherence_rho is not None:
+        meta["coherence_rho"] = float(coherence_rho)
+    return RoadProfile(name or f"{lines.default_name}-{k_tr}t", lines.spacing_m,
+                       np.stack([rows[i] for i in order]), 0.0, meta,
+                       track_offsets_m=[ys[i] for i in order])
 
 
 class _Lines:
@@ -283,6 +401,8 @@ def synthesize_road(settings: Mapping[str, Any], *, name: str | None = None) -> 
         n_max_cpm=settings.get("n_max_cpm", ISO8608_N_MAX_CPM),
         name=name,
     )
+    if "track_offsets_m" in settings:
+        return _several_tracks(settings, common, target_ri, target_iri)
     tracks = settings.get("tracks", 1)
     two_track = {k: settings[k] for k in TWO_TRACK_KEYS if k in settings and k != "tracks"}
     if isinstance(tracks, bool) or tracks not in (1, 2):
@@ -306,3 +426,30 @@ def synthesize_road(settings: Mapping[str, Any], *, name: str | None = None) -> 
     if target_iri is not None:
         return scale_to_iri(profile, target_iri)
     return profile
+
+
+def _several_tracks(settings, common, target_ri, target_iri) -> RoadProfile:
+    """`synthesize_road` for ``track_offsets_m``: `synthesize_iso8608_tracks`, scaled by the
+    factor that brings its first track (the one-track road's) to the target."""
+    offsets = settings["track_offsets_m"]
+    if "track_width_m" in settings:
+        raise InputError("give track_offsets_m or track_width_m, not both.")
+    n_given = settings.get("tracks")
+    if n_given is not None and (isinstance(n_given, bool) or not isinstance(offsets, list | tuple)
+                                or n_given != len(offsets)):
+        raise InputError(f"tracks = {n_given!r} does not match the {len(offsets)} offsets of "
+                         "track_offsets_m; leave tracks out.")
+    extra = {k: settings[k] for k in ("coherence", "coherence_scale", "coherence_rho")
+             if k in settings}
+    profile = synthesize_iso8608_tracks(**common, track_offsets_m=offsets, **extra)
+    target, what, index = ((target_ri, "RI", roughness_index_mkm) if target_ri is not None
+                           else (target_iri, "IRI", iri_mkm))
+    if target is None:
+        return profile
+    # The first track drawn is the one-track road of the same settings: the same factor
+    # scales it to the same profile, bit for bit (scale_to_ri of a road uses its reference
+    # track, the one nearest y = 0, which is not this one in general).
+    first = profile.elevation_at(float(offsets[0]))
+    factor = check_number(target, f"the target {what} (m/km)", "positive") / index(
+        RoadProfile("first", profile.spacing_m, first))
+    return scale_profile(profile, factor, note=f"scaled to {what} {float(target):g} m/km")
