@@ -139,33 +139,19 @@ def synthesize_iso8608_two_track(
     Other parameters
         As `synthesize_iso8608`.
     """
-    lines = _Lines(length_m=length_m, seed=seed, road_class=road_class, gd_n0_m3=gd_n0_m3,
-                   spacing_m=spacing_m, waviness=waviness, n_min_cpm=n_min_cpm,
-                   n_max_cpm=n_max_cpm)
     width = check_number(track_width_m, "track_width_m", "positive")
-    left = lines.profile(lines.coeffs)
-    other = lines.more_coefficients()
-    gamma = np.zeros(lines.n_k.size)
-    gamma[lines.band] = coherence_gamma(lines.n_k[lines.band], width, coherence,
-                                        waviness=lines.waviness, rho=coherence_rho,
-                                        scale=coherence_scale)
-    if np.all(gamma[lines.band] == 1.0):
-        right = left  # fully coherent: identical tracks (the independent draw is not used)
-    else:
-        rest = np.sqrt(np.maximum(0.0, 1.0 - gamma * gamma))
-        right = lines.profile(gamma * lines.coeffs + rest * other)
-    meta = {
-        **lines.meta,
-        "generator": "truckride_sweep.roads.synthesis.synthesize_iso8608_two_track",
-        "track_width_m": width,
-        "coherence": coherence,
-        "coherence_scale": float(coherence_scale),
-        "coherence_source": COHERENCE_SOURCES[coherence],
-    }
-    if coherence_rho is not None:
-        meta["coherence_rho"] = float(coherence_rho)
-    return RoadProfile.two_track(name or f"{lines.default_name}-2t", lines.spacing_m, left,
-                                 right, width, metadata=meta)
+    # The two-track road is the several-track one with tracks at +B/2 (drawn first: the
+    # one-track road) and -B/2: one construction for both, and the same numbers.
+    road = synthesize_iso8608_tracks(
+        length_m=length_m, seed=seed, track_offsets_m=[0.5 * width, -0.5 * width],
+        coherence=coherence, coherence_scale=coherence_scale, coherence_rho=coherence_rho,
+        road_class=road_class, gd_n0_m3=gd_n0_m3, spacing_m=spacing_m, waviness=waviness,
+        n_min_cpm=n_min_cpm, n_max_cpm=n_max_cpm, name=name)
+    meta = {k: v for k, v in road.metadata.items() if k != "track_offsets_drawn_m"}
+    meta.update(generator="truckride_sweep.roads.synthesis.synthesize_iso8608_two_track",
+                track_width_m=width)
+    return RoadProfile.two_track(road.name, road.spacing_m, road.elevation_at(0.5 * width),
+                                 road.elevation_at(-0.5 * width), width, metadata=meta)
 
 
 def synthesize_iso8608_tracks(
