@@ -53,9 +53,10 @@ def axle_name(quantity: str, k: int) -> str:
     return f"{quantity}_axle{k}_{QUANTITIES[quantity][0]}"
 
 
-def axle_names(n_axles: int) -> list[str]:
-    """Canonical excitation names of a vehicle, axle by axle."""
-    return [axle_name(q, k) for k in range(1, n_axles + 1) for q in QUANTITIES]
+@lru_cache(maxsize=64)
+def axle_names(n_axles: int) -> tuple[str, ...]:
+    """Canonical excitation names of a vehicle, axle by axle (cached: every job asks)."""
+    return tuple(axle_name(q, k) for k in range(1, n_axles + 1) for q in QUANTITIES)
 
 
 @lru_cache(maxsize=4096)
@@ -200,12 +201,15 @@ def wheel_name(quantity: str, k: int, side: str) -> str:
     return f"{quantity}_axle{k}_{side}_{WHEEL_QUANTITIES[quantity][0]}"
 
 
-def wheel_names(n_axles: int) -> list[str]:
-    """Canonical per-wheel excitation names of a 3-D vehicle, axle by axle, left then right."""
-    return [wheel_name(q, k, side) for k in range(1, n_axles + 1) for side in SIDES
-            for q in WHEEL_QUANTITIES]
+@lru_cache(maxsize=64)
+def wheel_names(n_axles: int) -> tuple[str, ...]:
+    """Canonical per-wheel excitation names of a 3-D vehicle, axle by axle, left then right
+    (cached: every job asks)."""
+    return tuple(wheel_name(q, k, side) for k in range(1, n_axles + 1) for side in SIDES
+                 for q in WHEEL_QUANTITIES)
 
 
+@lru_cache(maxsize=4096)
 def parse_wheel_name(name: str) -> tuple[str, int | None, str | None, str | None] | None:
     """(quantity, axle number or None, "f"/"r" or None, side or None) of a 3-D excitation name
     (per wheel, or per axle), or None if the name is not one."""
