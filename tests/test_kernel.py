@@ -5,6 +5,7 @@ Every test names the source of its expected number and its tolerance.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -518,3 +519,73 @@ def test_measures_honour_the_run_in():
     assert recorded(k, spiked)["force_max_r_n"] == same["force_max_r_n"]
     spiked[k] = 1e7
     assert recorded(k, spiked)["force_max_r_n"] == 1e7
+
+
+def _rechunked(tab, min_chunks: int = 3):
+    """`tab` with every entry of every row and B vector in a chunk of its own, in order, and
+    padding chunks up to `min_chunks` (padding has value 0; a row's reads its chunk's entry, a
+    B vector's scatters into sinks of its own past the state, as `assembly.kernel_tables`
+    pads): the same vectors in more chunks than the kernel's records hold, so that the kernel
+    reads them through the chunk tables."""
+    n = tab.n_dof
+    chunk_i: list[np.ndarray] = []
+    chunk_v: list[np.ndarray] = []
+    scatter_chunks: list[int] = []
+
+    def move(c0: int, nc: int, scatter: bool) -> tuple[int, int]:
+        first = len(chunk_i)
+        idx = tab.chunk_i[c0:c0 + nc].ravel()
+        val = tab.chunk_v[c0:c0 + nc].ravel()
+        for j, v in zip(idx[val != 0.0], val[val != 0.0], strict=True):
+            chunk_i.append(np.full(kernel.CHUNK, j))
+            chunk_v.append(np.array([v] + [0.0] * (kernel.CHUNK - 1)))
+        while len(chunk_i) - first < min_chunks:
+            chunk_i.append(np.full(kernel.CHUNK, idx[0]))
+            chunk_v.append(np.zeros(kernel.CHUNK))
+        if scatter:
+            scatter_chunks.extend(range(first, len(chunk_i)))
+        return first, len(chunk_i) - first
+
+    el_i = tab.el_i.copy()
+    for row in el_i:
+        row[kernel.EL_R0], row[kernel.EL_NR] = move(row[kernel.EL_R0], row[kernel.EL_NR], False)
+        row[kernel.EL_B0], row[kernel.EL_NB] = move(row[kernel.EL_B0], row[kernel.EL_NB], True)
+    ts_i = tab.ts_i.copy()
+    for row in ts_i:
+        row[kernel.TS_R0], row[kernel.TS_NR] = move(row[kernel.TS_R0], row[kernel.TS_NR], False)
+        row[kernel.TS_B0], row[kernel.TS_NB] = move(row[kernel.TS_B0], row[kernel.TS_NB], True)
+    ci, cv = np.array(chunk_i), np.array(chunk_v)
+    for c in scatter_chunks:
+        for m in range(kernel.CHUNK):
+            if cv[c, m] == 0.0:
+                ci[c, m] = tab.n_states - n + kernel.CHUNK * c + m
+    return dataclasses.replace(tab, el_i=el_i, ts_i=ts_i, chunk_i=ci, chunk_v=cv)
+
+
+@pytest.mark.parametrize("vehicle", ["thesis-truck", "tractor-semitrailer-5axle"])
+@pytest.mark.parametrize("tire_model", [kernel.TIRE_FOOTPRINT, kernel.TIRE_POINT])
+def test_long_rows_through_the_chunk_tables_give_the_same_results(vehicle, tire_model):
+    """Rows and B vectors too long for the kernel's records (more than two chunks; no preset
+    has one) take the chunked path; spread over more chunks, a vehicle's vectors are the same,
+    and the run equals the one through the records bit for bit (exact: the sums and their
+    order are the same, padding adds exact zeros)."""
+    truck = get_preset(vehicle)
+    tab = kernel_tables_of(truck)
+    road = load_road("rough")
+    z = prepare_road(road.elevation_m, road.spacing_m, 20.0)
+    aux = road_tables(z, truck.wheel_radius_m, road.spacing_m)
+    exc = resolve_excitations(
+        {"me_axle1_kgm": 0.4, "me_axle2_kgm": 0.8, "runout_axle2_m": 2e-3},
+        truck.n_axles, truck.two_axle)
+    speed_ms = 80.0 / 3.6
+    ax = pack_axle_excitations(np.array([a.tire.radius_m for a in truck.axles]), exc, speed_ms)
+    out = []
+    for t in (tab, _rechunked(tab)):
+        rec, status, step, _i, _v = kernel.integrate(
+            z, road.spacing_m, aux, t.n_dof, *t.arrays(), ax, speed_ms, 25.0, 1e-3, 2000, 1,
+            tire_model, t.initial_state(), np.full(t.ts_i.shape[0], np.inf),
+            np.full(t.el_i.shape[0], np.inf), t.groups, BARE.new_accumulator(), BARE.lay,
+            BARE.coef, np.zeros(0), 0)
+        assert (status, step) == (kernel.STATUS_OK, 2000)
+        out.append(rec)
+    assert np.array_equal(out[0], out[1])

@@ -187,7 +187,8 @@ def _records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, n_q, n):
     for e in range(n_el):
         bi = ER_WIDTH_I * e
         bf = ER_WIDTH_F * e
-        er_f[bf:bf + EL_WIDTH_F] = el_f[e]
+        for m in range(EL_WIDTH_F):
+            er_f[bf + m] = el_f[e, m]
         er_i[bi + ER_LAW] = el_i[e, EL_LAW]
         er_i[bi + ER_GAS] = el_i[e, EL_GAS]
         er_i[bi + ER_RK] = _pack_vector(chunk_i, chunk_v, el_i[e, EL_R0], el_i[e, EL_NR], 0,
@@ -197,7 +198,8 @@ def _records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, n_q, n):
     for s in range(n_ts):
         bi = TR_WIDTH_I * s
         bf = TR_WIDTH_F * s
-        tr_f[bf:bf + TS_WIDTH_F] = ts_f[s]
+        for m in range(TS_WIDTH_F):
+            tr_f[bf + m] = ts_f[s, m]
         tr_i[bi + TR_AXLE] = ts_i[s, TS_AXLE]
         tr_i[bi + TR_ROAD] = ts_i[s, TS_TRACK] * n
         tr_i[bi + TR_AUX] = 2 * ts_i[s, TS_TRACK] * n
