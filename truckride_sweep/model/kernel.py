@@ -109,18 +109,12 @@ def channel_layout(n_q: int, n_y: int, n_sets: int, n_signal: int) -> dict[str, 
 
 @njit(nogil=True, cache=True, inline="always")
 def _row_dots(ci, cv, c0, nc, y, n_q):
-    """(row . q, row . q') of a state y = [q, q', ...] for the row in chunks c0 .. c0+nc-1."""
-    # The first chunk (a row has at least one, `assembly.kernel_tables`; a pitch-plane row has
-    # only one) in straight-line code and the rest
-    # in a loop of unknown trip count that LLVM's loop vectorizer would otherwise turn into
-    # masked gathers, slower than scalar loads at these lengths.
+    """(row . q, row . q') of a state y = [q, q', ...] for the row in chunks c0 .. c0+nc-1
+    (rows of more than two chunks, `_record_dots`; one-entry rows never come here)."""
+    # The first chunk (a row has at least one, `assembly.kernel_tables`) in straight-line code
+    # and the rest in a loop of unknown trip count that LLVM's loop vectorizer would otherwise
+    # turn into masked gathers, slower than scalar loads at these lengths.
     b = CHUNK * c0
-    if nc == 1 and cv[b + 1] == 0.0:
-        # A one-entry row (a wheel's own coordinate: the usual tire row). Its padding would
-        # only add exact zeros, through a chain of three dependent fused multiply-adds on the
-        # critical path of the contact search.
-        j = ci[b]
-        return cv[b] * y[j], cv[b] * y[n_q + j]
     s = 0.0
     sd = 0.0
     for m in range(CHUNK):
@@ -158,8 +152,9 @@ def _pack_vector(chunk_i, chunk_v, c0, nc, off, ri, b, rv, bv):
     """Kind of the sparse vector in chunks c0 .. c0+nc-1, its indices (+ off) and values
     written into ``ri[b:]``, ``rv[bv:]`` (for `K_CHUNKED`: c0 and nc in ``ri[b:b+2]``)."""
     if nc == 1 and chunk_v[c0, 1] == 0.0:
-        # One entry (the padding of a chunk follows its entries): `_row_dots` takes it
-        # without the padding's zeros, and a B vector need not add them into its sinks.
+        # One entry (the padding of a chunk follows its entries): its padding would only add
+        # exact zeros, through a chain of three dependent fused multiply-adds on the critical
+        # path of the contact search, or into the sinks for a B vector.
         ri[b] = off + chunk_i[c0, 0]
         rv[bv] = chunk_v[c0, 0]
         return K_ONE
