@@ -38,6 +38,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from bench_roll import ACC_ARG, best_us_per_step  # noqa: E402  (index of the accumulator)
+from bench_roll import kernel_args as roll_args  # noqa: E402
 from release_baseline import release_cost  # noqa: E402
 
 CASE = dict(
@@ -123,10 +125,6 @@ def kernel_args(road, tire_model: str, duration_s: float, stream: str = "measure
     return call.args, span
 
 
-#: Index of the stream accumulator in the kernel's arguments.
-ACC_ARG = 23
-
-
 def kernel_cost(road, tire_model: str, duration_s: float, repeats: int,
                 vehicle: str = "thesis-truck") -> dict[str, dict]:
     """CPU time of one job's kernel call for each stream of `STREAMS`, run in turn
@@ -185,20 +183,8 @@ TARGETS_US = {"thesis-truck": 0.275, "tractor-semitrailer-5axle": 0.8, "3d-2axle
 def roll_cost(duration_s: float, repeats: int) -> dict[str, float]:
     """Best CPU time per RK4 step of the thesis truck in 3-D (foot-print, two tracks of
     ``medium-2t``, streamed measures with a driver channel: `bench_roll.kernel_args`)."""
-    from bench_roll import kernel_args as roll_args
-
-    from truckride_sweep.model import kernel
-
     args, span = roll_args("3d", "footprint", duration_s, "thesis-truck")
-    acc = args[ACC_ARG].copy()
-    kernel.integrate(*args)
-    best = float("inf")
-    for _ in range(repeats):
-        args[ACC_ARG][:] = acc
-        t0 = time.thread_time()
-        kernel.integrate(*args)
-        best = min(best, time.thread_time() - t0)
-    return {"n_steps": span.n_steps, "us_per_step": best / span.n_steps * 1e6}
+    return {"n_steps": span.n_steps, "us_per_step": best_us_per_step(args, span, repeats)}
 
 
 def simulate_cost(road, duration_s: float, repeats: int) -> dict[str, float]:

@@ -58,8 +58,29 @@ def kernel_args(plane: str, tire_model: str, duration_s: float, vehicle: str,
     return call.args, span
 
 
-def main() -> None:
+#: Index of the stream accumulator in the kernel's arguments (bench_kernel and bench_sweep
+#: use it too).
+ACC_ARG = 23
+
+
+def best_us_per_step(args, span, repeats: int) -> float:
+    """Best of `repeats` calls of `kernel.integrate(*args)` (each with a fresh stream
+    accumulator), in microseconds of this thread's CPU time per RK4 step: descheduled time on
+    a shared machine does not count."""
     from truckride_sweep.model import kernel
+
+    acc = args[ACC_ARG].copy()
+    kernel.integrate(*args)  # compile / load from cache
+    best = float("inf")
+    for _ in range(repeats):
+        args[ACC_ARG][:] = acc
+        t0 = time.thread_time()
+        kernel.integrate(*args)
+        best = min(best, time.thread_time() - t0)
+    return best / span.n_steps * 1e6
+
+
+def main() -> None:
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=20.0)
@@ -73,16 +94,8 @@ def main() -> None:
     for plane in ("pitch", "3d"):
         for tire in ("footprint", "point"):
             args, span = kernel_args(plane, tire, a.duration, a.vehicle, a.road)
-            acc = args[23].copy()
-            kernel.integrate(*args)  # compile / load from cache
-            best = float("inf")
-            for _ in range(a.repeats):
-                args[23][:] = acc
-                t0 = time.thread_time()  # CPU time: descheduled time on a shared machine
-                kernel.integrate(*args)  # does not count (as bench_kernel.py)
-                best = min(best, time.thread_time() - t0)
             out[f"{plane}/{tire}"] = {"n_steps": span.n_steps,
-                                      "us_per_step": best / span.n_steps * 1e6}
+                                      "us_per_step": best_us_per_step(args, span, a.repeats)}
     print(json.dumps(out, indent=2))
 
 

@@ -60,6 +60,9 @@ def test_the_five_axle_vehicle_runs_in_3d_on_it():
     with pytest.raises(InputError, match="lies outside"):
         simulate(v, "medium-2t", **kw)
     m = simulate(v, load_road(HERE / "medium-mt.parquet"), **kw).measures()
+    # DLC = std / mean of the force: positive on a rough road; 0.5 is a sanity bound only (a
+    # Gaussian force of DLC 0.5 leaves the road 2.3 % of the time, P(Z < -2), far from a
+    # loaded trailer axle on a medium road). The check that matters is the run on the tracks.
     assert 0.0 < m["dlc_axle4_left"] < 0.5 and 0.0 < m["dlc_axle4_right"] < 0.5
     assert m["dlc_axle4_left"] != pytest.approx(m["dlc_axle4_right"], rel=1e-3)
     plan = make_plan(load_spec(SWEEPS / "tractor-semitrailer-3d.toml"))

@@ -59,7 +59,7 @@ K_ONE, K_CHUNK1, K_CHUNK2, K_CHUNKED = range(4)
 REC_N = 2 * CHUNK
 #: Element record ``er_i`` (int64): law, gas state (or -1), row kind, B kind, then the row's
 #: and the B vector's `REC_N` indices; ``er_f`` (float64): the `el_f` row, then their values.
-ER_LAW, ER_GAS, ER_RK, ER_BK, ER_ROW = range(5)
+ER_LAW, ER_GAS, ER_RK, ER_BK, ER_ROW = range(5)  # the B kind next to the row's (`_pack_pair`)
 ER_DY = ER_ROW + REC_N
 ER_WIDTH_I = ER_DY + REC_N
 ER_RV = EL_WIDTH_F
@@ -67,7 +67,7 @@ ER_BV = ER_RV + REC_N
 ER_WIDTH_F = ER_BV + REC_N
 #: Tire-set record ``tr_i``: row kind, B kind, excitation row, offsets of its road track in
 #: the stacked road and road tables, then the indices; ``tr_f``: the `ts_f` row, then values.
-TR_RK, TR_BK, TR_AXLE, TR_ROAD, TR_AUX, TR_ROW = range(6)
+TR_RK, TR_BK, TR_AXLE, TR_ROAD, TR_AUX, TR_ROW = range(6)  # as ER_RK, ER_BK
 TR_DY = TR_ROW + REC_N
 TR_WIDTH_I = TR_DY + REC_N
 TR_RV = TS_WIDTH_F
@@ -170,6 +170,15 @@ def _pack_vector(chunk_i, chunk_v, c0, nc, off, ri, b, rv, bv):
 
 
 @njit(nogil=True, cache=True)
+def _pack_pair(chunk_i, chunk_v, r0, nr, b0, nb, n_q, ri, k, row, dy, rv, rv0, bv0):
+    """A record's row (chunks r0 ..) and B vector (chunks b0 .., slots n_q + index of dy):
+    their kinds in ``ri[k]``, ``ri[k + 1]``, their indices at ``ri[row:]``, ``ri[dy:]`` and
+    values at ``rv[rv0:]``, ``rv[bv0:]`` (`_pack_vector`)."""
+    ri[k] = _pack_vector(chunk_i, chunk_v, r0, nr, 0, ri, row, rv, rv0)
+    ri[k + 1] = _pack_vector(chunk_i, chunk_v, b0, nb, n_q, ri, dy, rv, bv0)
+
+
+@njit(nogil=True, cache=True)
 def _records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, n_q, n):
     """``(er_i, er_f, tr_i, tr_f)``, the records of the elements and tire sets (layouts at
     `ER_WIDTH_I`, `TR_WIDTH_I`) from the packed tables; ``n`` samples per road track."""
@@ -186,10 +195,9 @@ def _records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, n_q, n):
             er_f[bf + m] = el_f[e, m]
         er_i[bi + ER_LAW] = el_i[e, EL_LAW]
         er_i[bi + ER_GAS] = el_i[e, EL_GAS]
-        er_i[bi + ER_RK] = _pack_vector(chunk_i, chunk_v, el_i[e, EL_R0], el_i[e, EL_NR], 0,
-                                        er_i, bi + ER_ROW, er_f, bf + ER_RV)
-        er_i[bi + ER_BK] = _pack_vector(chunk_i, chunk_v, el_i[e, EL_B0], el_i[e, EL_NB], n_q,
-                                        er_i, bi + ER_DY, er_f, bf + ER_BV)
+        _pack_pair(chunk_i, chunk_v, el_i[e, EL_R0], el_i[e, EL_NR], el_i[e, EL_B0],
+                   el_i[e, EL_NB], n_q, er_i, bi + ER_RK, bi + ER_ROW, bi + ER_DY, er_f,
+                   bf + ER_RV, bf + ER_BV)
     for s in range(n_ts):
         bi = TR_WIDTH_I * s
         bf = TR_WIDTH_F * s
@@ -198,10 +206,9 @@ def _records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, n_q, n):
         tr_i[bi + TR_AXLE] = ts_i[s, TS_AXLE]
         tr_i[bi + TR_ROAD] = ts_i[s, TS_TRACK] * n
         tr_i[bi + TR_AUX] = 2 * ts_i[s, TS_TRACK] * n
-        tr_i[bi + TR_RK] = _pack_vector(chunk_i, chunk_v, ts_i[s, TS_R0], ts_i[s, TS_NR], 0,
-                                        tr_i, bi + TR_ROW, tr_f, bf + TR_RV)
-        tr_i[bi + TR_BK] = _pack_vector(chunk_i, chunk_v, ts_i[s, TS_B0], ts_i[s, TS_NB], n_q,
-                                        tr_i, bi + TR_DY, tr_f, bf + TR_BV)
+        _pack_pair(chunk_i, chunk_v, ts_i[s, TS_R0], ts_i[s, TS_NR], ts_i[s, TS_B0],
+                   ts_i[s, TS_NB], n_q, tr_i, bi + TR_RK, bi + TR_ROW, bi + TR_DY, tr_f,
+                   bf + TR_RV, bf + TR_BV)
     return er_i, er_f, tr_i, tr_f
 
 
@@ -450,8 +457,6 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
 
     zp = data_pointer(road_z)
     ap = data_pointer(aux)
-    tip = data_pointer(ts_i)
-    tfp = data_pointer(ts_f)
     erip = data_pointer(er_i)
     erfp = data_pointer(er_f)
     trip = data_pointer(tr_i)
@@ -585,10 +590,8 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
             # wheel moves less than a road spacing per step).
             # The wheel-centre heights are stage 0's, left by `_rhs`.
             for s in range(n_ts):
-                b = TS_WIDTH_I * s
-                p = TS_WIDTH_F * s
-                h = (zcp[s]
-                     - ap[2 * (tip[b + TS_TRACK] * n + int((x_r + tfp[p + TS_X]) * inv_dx))])
+                h = (zcp[s] - ap[trip[TR_WIDTH_I * s + TR_AUX]
+                                 + 2 * int((x_r + trfp[TR_WIDTH_F * s + TS_X]) * inv_dx)])
                 if h < 0.0:
                     status = STATUS_ROAD_ABOVE_CENTRE
                     index = s
@@ -615,14 +618,14 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 rec[w0 + i, i_rec] = wy
         if n_force > 0:
             for s in range(n_ts):
-                stream_force(sa, sl, s, force[s], 2.0 * tfp[TS_WIDTH_F * s + TS_R] * sin_a[s],
+                stream_force(sa, sl, s, force[s], 2.0 * trfp[TR_WIDTH_F * s + TS_R] * sin_a[s],
                              in_window)
             for g in range(n_grp):
                 fg = 0.0
                 pg = 0.0
                 for s in range(gp[2 * g], gp[2 * g] + gp[2 * g + 1]):
                     fg += force[s]
-                    pg += tfp[TS_WIDTH_F * s + TS_R] * sin_a[s]
+                    pg += trfp[TR_WIDTH_F * s + TS_R] * sin_a[s]
                 # The patch of a summed channel: the mean of its sets' (2 R sin(alpha)).
                 stream_force(sa, sl, n_ts + g, fg, 2.0 * pg / gp[2 * g + 1], in_window)
         stream_count(sa, sl, in_window)

@@ -520,13 +520,18 @@ class SimulationResult:
         static_n : ndarray, shape (n_axles,)
         """
         self._need_channels("the axle tracks")
-        s = slice(self.window_start, None)
-        x_last = self.params["x0_m"] + self.params["speed_kmh"] / 3.6 * self.t_s[s]
         ahead = np.zeros(self.vehicle.n_axles)
         for t in self.model.tire_sets:
             ahead[t.axle - 1] = t.x_ahead_m
-        positions = x_last[None, :] + ahead[:, None]
-        return positions, self.forces_n[:, s].copy(), self.static_loads_n.copy()
+        return (self._window_positions(ahead),
+                self.forces_n[:, self.window_start:].copy(), self.static_loads_n.copy())
+
+    def _window_positions(self, ahead_m: np.ndarray) -> np.ndarray:
+        """Road positions over the metric window of wheel centres ``ahead_m`` ahead of the
+        rearmost axle, whose centre is at ``x0 + V t``; shape (len(ahead_m), n_window)."""
+        t = self.t_s[self.window_start:]
+        x_last = self.params["x0_m"] + self.params["speed_kmh"] / 3.6 * t
+        return x_last[None, :] + np.asarray(ahead_m, dtype=np.float64)[:, None]
 
     def wheel_tracks(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[str, ...],
                                     tuple[str | None, ...]]:
@@ -548,17 +553,11 @@ class SimulationResult:
             The wheel path of each set: ``"left"`` / ``"right"`` in 3-D, None in the pitch
             plane.
         """
-        if not self.model.is3d:
-            positions, forces, static = self.axle_tracks()
-            return (positions, forces, static,
-                    tuple(f"axle{k + 1}" for k in range(self.vehicle.n_axles)),
-                    (None,) * self.vehicle.n_axles)
+        # A pitch-plane set is its axle (side None, its load the axle's), so one form serves.
         self._need_channels("the wheel tracks")
-        s = slice(self.window_start, None)
-        x_last = self.params["x0_m"] + self.params["speed_kmh"] / 3.6 * self.t_s[s]
         sets = self.model.tire_sets
-        positions = x_last[None, :] + np.array([t.x_ahead_m for t in sets])[:, None]
-        return (positions, self.wheel_forces_n[:, s].copy(),
+        return (self._window_positions([t.x_ahead_m for t in sets]),
+                self.wheel_forces_n[:, self.window_start:].copy(),
                 np.array([t.load_n for t in sets]), tuple(f"axle{t.axle}" for t in sets),
                 tuple(t.side for t in sets))
 

@@ -262,21 +262,28 @@ def scale_profile(profile: RoadProfile, factor: float, *, note: str | None = Non
                        track_offsets_m=profile.track_offsets_m)
 
 
-def scale_to_ri(profile: RoadProfile, target_ri_mkm: float) -> RoadProfile:
+def scale_to_ri(profile: RoadProfile, target_ri_mkm: float, *,
+                by_offset_m: float | None = None) -> RoadProfile:
     """Scale a profile (about its first elevation) so that its RI equals ``target_ri_mkm``
-    (of a multi-track road: all tracks by the factor of its reference track)."""
-    return _scale_to(profile, target_ri_mkm, "RI", roughness_index_mkm)
+    (of a multi-track road: all tracks by the factor of its reference track, or of the line
+    at lateral offset ``by_offset_m``)."""
+    return _scale_to(profile, target_ri_mkm, "RI", roughness_index_mkm, by_offset_m)
 
 
-def scale_to_iri(profile: RoadProfile, target_iri_mkm: float) -> RoadProfile:
+def scale_to_iri(profile: RoadProfile, target_iri_mkm: float, *,
+                 by_offset_m: float | None = None) -> RoadProfile:
     """Scale a profile (about its first elevation) so that its IRI equals ``target_iri_mkm``
-    (of a multi-track road: all tracks by the factor of its reference track)."""
-    return _scale_to(profile, target_iri_mkm, "IRI", iri_mkm)
+    (of a multi-track road: all tracks by the factor of its reference track, or of the line
+    at lateral offset ``by_offset_m``)."""
+    return _scale_to(profile, target_iri_mkm, "IRI", iri_mkm, by_offset_m)
 
 
-def _scale_to(profile: RoadProfile, target_mkm: float, what: str, index_mkm) -> RoadProfile:
+def _scale_to(profile: RoadProfile, target_mkm: float, what: str, index_mkm,
+              by_offset_m: float | None = None) -> RoadProfile:
     target = check_number(target_mkm, f"the target {what} (m/km)", "positive")
-    value = index_mkm(profile)
+    line = profile if by_offset_m is None else RoadProfile(
+        profile.name, profile.spacing_m, profile.elevation_at(by_offset_m))
+    value = index_mkm(line)
     if value == 0.0:
         raise InputError(f"road '{profile.name}' is flat ({what} = 0) and cannot be scaled to "
                          f"an {what}.")

@@ -23,12 +23,9 @@ from truckride_sweep.roads.roughness import (
     ISO8608_N_MAX_CPM,
     ISO8608_N_MIN_CPM,
     ISO8608_WAVINESS,
-    iri_mkm,
     iso8608_class,
     iso8608_gd_n0,
     iso8608_psd_m3,
-    roughness_index_mkm,
-    scale_profile,
     scale_to_iri,
     scale_to_ri,
 )
@@ -420,22 +417,19 @@ def _several_tracks(settings, common, target_ri, target_iri) -> RoadProfile:
     offsets = settings["track_offsets_m"]
     if "track_width_m" in settings:
         raise InputError("give track_offsets_m or track_width_m, not both.")
-    n_given = settings.get("tracks")
-    if n_given is not None and (isinstance(n_given, bool) or not isinstance(offsets, list | tuple)
-                                or n_given != len(offsets)):
-        raise InputError(f"tracks = {n_given!r} does not match the {len(offsets)} offsets of "
-                         "track_offsets_m; leave tracks out.")
     extra = {k: settings[k] for k in ("coherence", "coherence_scale", "coherence_rho")
              if k in settings}
     profile = synthesize_iso8608_tracks(**common, track_offsets_m=offsets, **extra)
-    target, what, index = ((target_ri, "RI", roughness_index_mkm) if target_ri is not None
-                           else (target_iri, "IRI", iri_mkm))
-    if target is None:
-        return profile
+    n_given = settings.get("tracks")
+    if n_given is not None and (isinstance(n_given, bool) or n_given != profile.n_tracks):
+        raise InputError(f"tracks = {n_given!r} does not match the {profile.n_tracks} offsets "
+                         "of track_offsets_m; leave tracks out.")
     # The first track drawn is the one-track road of the same settings: the same factor
-    # scales it to the same profile, bit for bit (scale_to_ri of a road uses its reference
-    # track, the one nearest y = 0, which is not this one in general).
-    first = profile.elevation_at(float(offsets[0]))
-    factor = check_number(target, f"the target {what} (m/km)", "positive") / index(
-        RoadProfile("first", profile.spacing_m, first))
-    return scale_profile(profile, factor, note=f"scaled to {what} {float(target):g} m/km")
+    # scales it to the same profile, bit for bit (by default a road is scaled by its
+    # reference track, the one nearest y = 0, which is not this one in general).
+    first = float(offsets[0])
+    if target_ri is not None:
+        return scale_to_ri(profile, target_ri, by_offset_m=first)
+    if target_iri is not None:
+        return scale_to_iri(profile, target_iri, by_offset_m=first)
+    return profile

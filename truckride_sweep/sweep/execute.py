@@ -705,11 +705,13 @@ def consolidate(
         per_row = [c for c in results.columns if _AXLE_RATIO.fullmatch(c)]
         n_axles = sum(1 for c in per_row if not c.endswith(WHEEL_PATHS))
         n_axles_3d = sum(1 for c in per_row if c.endswith(f"_{WHEEL_PATHS[0]}"))
-        for n, wheels in ((n_axles, None), (n_axles_3d, WHEEL_PATHS)):
-            if n or (wheels is None and not n_axles_3d):
-                measure_cols += [c for c in spatial_measure_names(n, wheels)
-                                 if c not in measure_cols]
-                described.update(spatial_measures_doc(n, wheels))
+        # (no job done in either plane: the pitch plane's vehicle-level columns)
+        kinds = ([(n_axles, None)] if n_axles or not n_axles_3d else []) + (
+            [(n_axles_3d, WHEEL_PATHS)] if n_axles_3d else [])
+        for n, wheels in kinds:
+            measure_cols += [c for c in spatial_measure_names(n, wheels)
+                             if c not in measure_cols]
+            described.update(spatial_measures_doc(n, wheels))
     extra = sorted(c for c in results.columns
                    if c not in measure_cols and c not in ("status", "error", "psd_key", "_seq"))
     jobs = plan.jobs.drop(columns=["simulated_s"]).reset_index(drop=True)

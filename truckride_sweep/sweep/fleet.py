@@ -65,6 +65,13 @@ def path_of(name: str) -> str | None:
     return _AXLE_RE.match(name).group(2)
 
 
+def road_label(row) -> str:
+    """A fleet row's road, with its wheel path in 3-D: ``medium-2t (left wheel path)``."""
+    wheel = row.get("wheel")
+    return str(row["road"]) if wheel is None or pd.isna(wheel) else (
+        f"{row['road']} ({wheel} wheel path)")
+
+
 def _paths(columns) -> list[str | None]:
     """The wheel paths among a pattern's columns, in order."""
     return sorted({path_of(c) for c in columns}, key=_PATH_ORDER.__getitem__)
@@ -316,8 +323,7 @@ def fleet_note(gname: str, result: FleetResult) -> str:
                      f"force {r.min():.3g} to {r.max():.3g} x static")
         fl = fl.iloc[:0]
     for _, f in fl.iterrows():
-        on = "" if pd.isna(f["wheel"]) else f" ({f['wheel']} wheel path)"
-        parts.append(f"{f['road']}{on}: 95th percentile of the fleet aggregate force "
+        parts.append(f"{road_label(f)}: 95th percentile of the fleet aggregate force "
                      f"{f['aggregate_p95_ratio']:.3g} x static over "
                      f"{f['x_to_m'] - f['x_from_m']:.0f} m ({int(f['n_jobs'])} jobs), "
                      f"WSF {f['wsf_road']:.3g}")

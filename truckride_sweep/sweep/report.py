@@ -29,6 +29,7 @@ from truckride_sweep.measures.spatial import spatial_measures_doc
 from truckride_sweep.roads.roughness import road_summary
 from truckride_sweep.roads.shipped import load_road, shipped_road_names
 from truckride_sweep.sweep.figures import BAR_DPI, png_bytes, sensitivity_figure
+from truckride_sweep.sweep.fleet import road_label
 from truckride_sweep.sweep.labels import plain_value
 from truckride_sweep.sweep.plan import in_group, road_sha256
 from truckride_sweep.sweep.replicates import realize_road
@@ -229,13 +230,6 @@ def header(col: str) -> str:
 
 
 # --------------------------------------------------------------------------- the page
-
-def _road_and_path(row: pd.Series) -> str:
-    """A fleet row's road, with its wheel path in 3-D (docs/spatial.md section 7)."""
-    wheel = row.get("wheel")
-    return str(row["road"]) if wheel is None or pd.isna(wheel) else (
-        f"{row['road']} ({wheel} wheel path)")
-
 
 class _Page:
     """The report's sections, in order, and its table of contents."""
@@ -446,7 +440,7 @@ class _Page:
                 ("aggregate_p95_ratio", "95th pct / static (1)"), ("wsf_road", "WSF (1)"),
                 ("p95_over_mean", "95th pct / mean (1)"), ("x_peak_m", "peak at (m)")]
         rows = [({"data-road": str(r["road"])},
-                 [esc(_road_and_path(r)), str(int(r["n_jobs"])), esc(r["weights"]),
+                 [esc(road_label(r)), str(int(r["n_jobs"])), esc(r["weights"]),
                   str(int(r["n_bins"]))] + [num(r[c]) for c, _ in cols[4:]])
                 for _, r in fleet.iterrows()]
         body = ("<p>The group's jobs on one road as a fleet: at each bin of the road grid the "
