@@ -64,11 +64,22 @@ def test_closed_form_beyond_the_fit_and_continuity():
 
 
 def test_coefficients_regenerate():
-    """A degree-14 Chebyshev fit on [0, 0.36] to the series gives the shipped coefficients
-    (to 1e-9 absolute: the least-squares solve may differ in the last bits between LAPACKs)."""
+    """A degree-14 Chebyshev fit on [0, 0.36] to the series gives the shipped polynomial: the
+    same values within 1e-14 absolute over the range (g/s^3 lies between 1/3 and 0.42 there),
+    and both within 1e-14 of the series.
+
+    The values are compared, not the monomial coefficients: those of a degree-14 fit are
+    ill-conditioned, and the least-squares solve of another LAPACK build (an AMD EPYC with
+    numpy 2.4's OpenBLAS) moves the high-order ones by up to 0.1 while the polynomial's values
+    move by 7e-15."""
     x = np.linspace(0.0, _SHAPE_U_MAX, 4001)
     y = np.array([sum(c * u**k for k, c in enumerate(SERIES)) for u in x])
     cheb = np.polynomial.chebyshev.Chebyshev.fit(x, y, 14, domain=[0, _SHAPE_U_MAX])
     poly = cheb.convert(kind=np.polynomial.Polynomial, domain=[0, _SHAPE_U_MAX],
                         window=[0, _SHAPE_U_MAX])
-    np.testing.assert_allclose(poly.coef, _SHAPE_COEFFS, atol=1e-9)
+    shipped = np.polynomial.Polynomial(_SHAPE_COEFFS)
+    assert np.max(np.abs(poly(x) - shipped(x))) < 1e-14
+    assert np.max(np.abs(shipped(x) - y)) < 1e-14
+    assert np.max(np.abs(poly(x) - y)) < 1e-14
+    # the low-order coefficients are well determined: the series' own to 1e-9
+    np.testing.assert_allclose(_SHAPE_COEFFS[:4], SERIES[:4], atol=1e-9)
