@@ -3,11 +3,18 @@ once per session with a short window, for the summary and report tests."""
 
 from __future__ import annotations
 
+import os
 import re
 import shutil
+import tempfile
 from pathlib import Path
 
 import pytest
+
+# The kernels specialised to a vehicle structure (model/specialise.py) are generated and
+# compiled in a folder of this session, not in the user's cache: the tests see them compile
+# from nothing, and leave nothing behind in the home folder.
+os.environ.setdefault("TRUCKRIDE_KERNEL_CACHE", tempfile.mkdtemp(prefix="truckride-kernels-"))
 
 from truckride_sweep.sweep.execute import run_sweep
 from truckride_sweep.sweep.plan import make_plan

@@ -442,6 +442,10 @@ def run_cmd(
         False, "--retry-failed", help="Run again the jobs recorded as failed."
     ),
     wait: bool = typer.Option(False, "--wait", help=WAIT_HELP),
+    kernel: str = typer.Option(
+        "auto", help="Kernel: auto (specialised to a vehicle's structure where that pays), "
+                     "general or specialised; the results are the same bit for bit."
+    ),
 ) -> None:
     """Run every job of a sweep not already done in DIR; write metrics.parquet (+ psd.parquet).
 
@@ -470,7 +474,7 @@ def run_cmd(
         res = run_sweep(plan, out_dir, n_jobs=jobs, backend=backend, scheduler=scheduler,
                         batch_size=batch_size, progress=progress, retry_failed=retry_failed,
                         wait=wait, notify=say, command=f"sweep run {spec}",
-                        warm_up=(lambda: warm_kernel(say)) if local else None)
+                        warm_up=(lambda: warm_kernel(say)) if local else None, kernel=kernel)
     except RunInterrupted as exc:
         say(f"{exc}; to finish, run: {resume}")
         raise typer.Exit(code=130) from None

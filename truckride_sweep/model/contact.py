@@ -373,3 +373,14 @@ def footprint_geometry(
         "gamma_rad": math.atan2(z2 - z1, x2 - x1),
         "patch_length_m": 2.0 * radius_m * math.sin(alpha),
     }
+
+
+@njit(nogil=True, cache=True, fastmath={"contract"}, error_model="numpy")
+def footprint_force_call(road_z, n, dx, aux, xc, zc, r, inv_2r, inv_06r, k_radial, c_tire,
+                         speed_ms, zu_dot):
+    """`footprint_force` as a function of its own, called rather than inlined (the
+    specialised kernels, `model.specialise`: one copy of the contact search instead of one
+    per tire set keeps their compilation short), compiled with the kernel's floating-point
+    options, so that its results are the inlined search's."""
+    return footprint_force(road_z, n, dx, aux, xc, zc, r, inv_2r, inv_06r, k_radial, c_tire,
+                           speed_ms, zu_dot)

@@ -42,6 +42,7 @@ from truckride_sweep.model.excitations import (
     resolve_excitations,
     resolve_wheel_excitations,
 )
+from truckride_sweep.model.specialise import KERNEL_VARIANTS, integrate_of
 from truckride_sweep.model.vehicle import Vehicle, get_preset
 from truckride_sweep.roads.profile import RoadProfile
 from truckride_sweep.roads.shipped import load_road
@@ -616,6 +617,7 @@ def simulate(
     record: bool = True,
     plane: str | None = None,
     driver_height_m: float | None = None,
+    kernel_variant: str = "general",
     **excitations: float,
 ) -> SimulationResult:
     """Simulate a vehicle over a road at constant speed (docs/model.md sections 1-7 and 10).
@@ -659,6 +661,11 @@ def simulate(
     driver_height_m : float, optional
         3-D only: the driver's height above the ground (m) for the lateral acceleration from
         roll at the driver (streamed with a driver offset); default `DRIVER_HEIGHT_M`.
+    kernel_variant : {"general", "specialised"}
+        The general kernel (`kernel.integrate`, compiled once for every vehicle) or the
+        kernel specialised to this vehicle's structure (`model.specialise`: 10-20 % faster
+        per step, compiled once per structure, about 10-40 s, then loaded from the disk
+        cache). Both give the same results bit for bit.
     **excitations : float
         Per axle k (1 the front): ``me_axle{k}_kgm`` (unbalance m e, kg m),
         ``unbalance_phase_axle{k}_deg``, ``runout_axle{k}_m`` (peak radial run-out) and
@@ -691,6 +698,7 @@ def simulate(
         check_choice(plane, "plane", ("pitch", "3d"))
         vehicle = vehicle.with_plane(plane)
     check_choice(tire_model, "tire_model", kernel.TIRE_MODELS)
+    check_choice(kernel_variant, "kernel_variant", KERNEL_VARIANTS)
     check_bool(record, "record")
     road = _resolve_road(road)
     taper = check_number(taper_m, "taper_m", "nonneg")
@@ -725,7 +733,8 @@ def simulate(
                        driver_offset_m, span.record_every if record else 0,
                        below_minimum_rate=coarse, driver_height_m=driver_height_m)
     model, layout, acc = call.model, call.layout, call.acc
-    rec, status, step, index, value = kernel.integrate(*call.args)
+    rec, status, step, index, value = integrate_of(vehicle, tire_model, kernel_variant,
+                                                        call.args)(*call.args)
     if status != kernel.STATUS_OK:
         raise SimulationError(stop_reason(
             status, step, index, value, model=model, dt_s=span.dt_s, speed_ms=span.speed_ms,

@@ -38,6 +38,7 @@ from truckride_sweep.measures.spatial import (
     spatial_measures_doc,
 )
 from truckride_sweep.model.simulate import simulate
+from truckride_sweep.model.specialise import is_compiled, structure_for
 from truckride_sweep.model.vehicle import load_vehicle
 from truckride_sweep.sweep.interrupts import (
     RunInterrupted,
@@ -72,6 +73,7 @@ from truckride_sweep.sweep.results import (
     with_metadata,
     write_table,
 )
+from truckride_sweep.sweep.warmup import warm_specialised
 
 BACKENDS = ("loky", "threading", "dask")
 PSD_SCHEMA = pa.schema(
@@ -160,6 +162,7 @@ def job_tables(
             job_vehicle(job),
             job_road(job, roads),
             record=psd or bin_m is not None,
+            kernel_variant=job.get("kernel_variant", "general"),
             **simulate_kwargs(job),
         )
         measures = result.measures()
@@ -226,6 +229,57 @@ def job_vehicle(job: dict[str, Any]):
                    and v is not None and not (isinstance(v, float) and math.isnan(v)))
     plane = job.get("plane")
     return _vehicle(job["vehicle_preset"], fields, plane if isinstance(plane, str) else None)
+
+
+#: Kernel choices of a run (`run_sweep`'s ``kernel``): the general kernel for every job, the
+#: kernel specialised to each vehicle structure (`model.specialise`), or ``"auto"``.
+KERNEL_CHOICES = ("auto", "general", "specialised")
+#: ``"auto"`` specialises a structure whose jobs of this run take at least this many RK4 steps
+#: (about 6,000 jobs of 33 simulated seconds at 1 kHz): there the 10-20 % saved per step
+#: outweighs the compilation (10-40 s, once per machine). A structure compiled here before
+#: (`specialise.is_compiled`) is specialised at any size: loading it costs nothing.
+SPECIALISE_MIN_STEPS = 2e8
+
+
+def assign_kernels(jobs: list[dict[str, Any]], roads: dict[str, Any], choice: str, *,
+                   min_steps: float = SPECIALISE_MIN_STEPS) -> tuple[list[dict[str, Any]], list]:
+    """The jobs, those to run on a specialised kernel marked ``kernel_variant``, and the
+    ``(structure, vehicle, road, simulate keywords)`` of a short run of each structure still
+    to compile (`warmup.warm_specialised`).
+
+    Both kernels give the same results bit for bit (tests/test_specialise.py), so the choice
+    changes the speed only, never a job's id or its numbers. A job whose vehicle cannot be
+    built stays on the general kernel (it fails there, with its reason).
+    """
+    if choice == "general" or not jobs:
+        return jobs, []
+    by_structure: dict[tuple, list[int]] = {}
+    for i, job in enumerate(jobs):
+        try:
+            structure = structure_for(job_vehicle(job), job["tire_model"])
+        except (InputError, ValueError, KeyError):
+            continue
+        by_structure.setdefault(structure, []).append(i)
+    out = list(jobs)
+    to_compile = []
+    for structure, members in by_structure.items():
+        compiled = is_compiled(structure)
+        steps = sum(float(jobs[i].get("simulated_s") or 0.0) / float(jobs[i]["dt_s"])
+                    for i in members)
+        if choice == "specialised" or compiled or steps >= min_steps:
+            for i in members:
+                out[i] = {**jobs[i], "kernel_variant": "specialised"}
+            if not compiled:
+                first = jobs[members[0]]
+                try:
+                    road = job_road(first, roads)
+                except InputError:
+                    continue
+                # the first job's own settings, shortened: its stream layout (a driver channel)
+                # is part of the compiled kernel
+                kwargs = {**simulate_kwargs(first), "duration_s": 0.2, "run_in_s": 0.1}
+                to_compile.append((structure, job_vehicle(first), road, kwargs))
+    return out, to_compile
 
 
 @lru_cache(maxsize=256)
@@ -307,6 +361,7 @@ def run_sweep(
     notify: Callable[[str], None] | None = None,
     command: str = "",
     warm_up: Callable[[], object] | None = None,
+    kernel: str = "auto",
 ) -> RunSummary:
     """Run every job of `plan` that has no verified result in `out_dir` yet, then consolidate.
 
@@ -338,6 +393,10 @@ def run_sweep(
     warm_up : callable, optional
         Called once the folder's lock is held, before any job runs (`warmup.warm_kernel`): a
         run refused for a locked folder says so at once instead of compiling first.
+    kernel : {"auto", "general", "specialised"}
+        The kernel of the jobs (`assign_kernels`; default ``"auto"``: specialised where that
+        pays). The results are the same bit for bit; the specialised kernels are compiled in
+        this process first (`warmup.warm_specialised`).
 
     Raises
     ------
@@ -350,6 +409,7 @@ def run_sweep(
         Writing failed mid-run (a full disk); the parts so far are kept.
     """
     check_choice(backend, "backend", BACKENDS)
+    check_choice(kernel, "kernel", KERNEL_CHOICES)
     if scheduler is not None and backend != "dask":
         raise InputError("a scheduler address needs the dask backend.")
     if n_jobs == 0 or n_jobs < -1:
@@ -374,7 +434,7 @@ def run_sweep(
             return _run_locked(plan, out, n_jobs=n_jobs, backend=backend, scheduler=scheduler,
                                batch_size=batch_size, progress=progress,
                                retry_failed=retry_failed, note=note, notices=notices,
-                               t_start=t_start)
+                               t_start=t_start, kernel=kernel)
 
 
 @contextlib.contextmanager
@@ -406,7 +466,7 @@ def output_lock(out: Path, *, wait: bool = False, notify: Callable[[str], None] 
 
 
 def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size, progress,
-                retry_failed, note, notices, t_start) -> RunSummary:
+                retry_failed, note, notices, t_start, kernel="auto") -> RunSummary:
     parts = out / PARTS_DIR
     psd = plan.spec.psd_settings()
     psd_key = "" if psd is None else f"{psd[0]:g}/{psd[1]:g}"
@@ -421,6 +481,7 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
     b_used = 0
     retry_before: int | None = None
     parallel_kwargs = None
+    n_specialised = 0
     try:
         with contextlib.ExitStack() as stack:
             for round_ in range(MAX_ROUNDS):
@@ -454,6 +515,8 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
                         "n_workers": n_workers_used,
                         "batch_size": b_used,
                         "retry_failed": retry_failed,
+                        "kernel": kernel,
+                        "jobs_on_specialised_kernels": n_specialised,
                     }
                     try:
                         metrics_path, psd_path, n_failed = consolidate(
@@ -462,6 +525,9 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
                         note(handle_damage(parts, exc))
                         continue
                     break
+                pending, to_compile = assign_kernels(pending, plan.roads, kernel)
+                warm_specialised(to_compile, note)
+                n_specialised += sum(1 for j in pending if "kernel_variant" in j)
                 job_s = plan.estimate_runtime_s(1) / max(1, plan.n_jobs)
                 b_used = batch_size or default_batch_size(len(pending), n_workers_used, job_s)
                 batches = [pending[i:i + b_used] for i in range(0, len(pending), b_used)]

@@ -31,9 +31,9 @@ def tiny_run() -> None:
 
 
 def warm_kernel(notify: Callable[[str], None], *, after_s: float = NOTICE_AFTER_S,
-                work: Callable[[], None] = tiny_run) -> bool:
-    """Run `work` (compiling or loading the kernel) and call ``notify(COMPILE_NOTICE)`` once if
-    it has not finished after `after_s` seconds.
+                work: Callable[[], None] = tiny_run, notice: str = COMPILE_NOTICE) -> bool:
+    """Run `work` (compiling or loading the kernel) and call ``notify(notice)`` once if it has
+    not finished after `after_s` seconds.
 
     Timing the call itself, rather than looking for numba's cache files, needs no knowledge of
     where numba keeps its cache (beside the module, ``NUMBA_CACHE_DIR`` or a user folder) nor
@@ -53,8 +53,42 @@ def warm_kernel(notify: Callable[[str], None], *, after_s: float = NOTICE_AFTER_
     thread.join(after_s)
     noticed = thread.is_alive()
     if noticed:
-        notify(COMPILE_NOTICE)
+        notify(notice)
         thread.join()
     if failure:
         raise failure[0]
     return noticed
+
+
+def specialised_notice(n: int) -> str:
+    """The line shown while the kernels specialised to `n` vehicle structures compile."""
+    return (f"compiling the kernel specialised to {n} vehicle structure(s) of this sweep, "
+            "10-40 s each, once per machine; later sweeps load it at once")
+
+
+def warm_specialised(cases, notify: Callable[[str], None], *,
+                     after_s: float = NOTICE_AFTER_S) -> None:
+    """Compile (or load) the specialised kernel of each case in this process, so that the
+    workers load it from the disk cache instead of each compiling it, and record it as
+    compiled (`specialise.mark_compiled`).
+
+    `cases` are ``(structure, vehicle, road, kwargs)``: per vehicle structure, one job's
+    vehicle, road and `simulate` keywords (its settings with a short window). The short run
+    compiles the kernel; its numerical fate does not matter here (the job reports its own).
+    """
+    from truckride_sweep.core.errors import SimulationError
+    from truckride_sweep.model.specialise import mark_compiled
+
+    cases = list(cases)
+    if not cases:
+        return
+
+    def work() -> None:
+        for structure, vehicle, road, kwargs in cases:
+            try:
+                simulate(vehicle, road, record=False, kernel_variant="specialised", **kwargs)
+            except SimulationError:
+                pass
+            mark_compiled(structure)
+
+    warm_kernel(notify, after_s=after_s, work=work, notice=specialised_notice(len(cases)))
