@@ -40,7 +40,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from bench_roll import ACC_ARG, best_us_per_step  # noqa: E402  (index of the accumulator)
 from bench_roll import kernel_args as roll_args  # noqa: E402
-from release_baseline import release_cost  # noqa: E402
+from release_baseline import REFERENCE_US_PER_STEP, ReleaseKernel, release_cost  # noqa: E402
 
 CASE = dict(
     speed_kmh=80.0,
@@ -187,6 +187,82 @@ def roll_cost(duration_s: float, repeats: int) -> dict[str, float]:
     return {"n_steps": span.n_steps, "us_per_step": best_us_per_step(args, span, repeats)}
 
 
+def specialised_cost(args, span, repeats: int) -> dict[str, float]:
+    """The kernel specialised to the structure of a call (`model.specialise`) beside the
+    general kernel on the same call: the first call's time (its compilation, the kernel
+    folder being fresh), the best CPU time per RK4 step of each, timed in turn so that both
+    see the same load, and the median of the paired ratios."""
+    from truckride_sweep.model import kernel, specialise
+
+    fast = specialise.specialised_integrate(specialise.structure_of_call(args))
+    fresh = args[ACC_ARG].copy()
+    t0 = time.perf_counter()
+    fast(*args)
+    compile_s = time.perf_counter() - t0
+    kernel.integrate(*args)
+
+    def timed(fn) -> float:
+        args[ACC_ARG][:] = fresh
+        t = time.thread_time()
+        fn(*args)
+        return time.thread_time() - t
+
+    best_g = best_s = float("inf")
+    ratios = []
+    for _ in range(repeats):
+        g = timed(kernel.integrate)
+        f = timed(fast)
+        best_g, best_s = min(best_g, g), min(best_s, f)
+        ratios.append(f / g)
+    return {"compile_s": compile_s, "general_us_per_step": best_g / span.n_steps * 1e6,
+            "us_per_step": best_s / span.n_steps * 1e6,
+            "ratio_vs_general_median": float(np.median(ratios))}
+
+
+def paired_release(road, duration_s: float, rounds: int, calls: dict) -> dict:
+    """Today's kernels against the release kernel, timed in turn: each round runs the release
+    kernel once (foot-print, its own process, `release_baseline.ReleaseKernel`), then each of
+    `calls` (name -> (kernel, args, n_steps)) once; per call, the median over rounds of its
+    cost per step over the release kernel's of the same round, with the issue's target as
+    the same ratio (`TARGETS_US` over the release kernel's cost on the reference machine)."""
+    with ReleaseKernel(road, CASE, duration_s) as rel:
+        if rel.unavailable:
+            return {"unavailable": rel.unavailable}
+        fresh = {name: args[ACC_ARG].copy() for name, (_, args, _) in calls.items()}
+        for fn, args, _ in calls.values():
+            fn(*args)
+        ratios: dict[str, list[float]] = {name: [] for name in calls}
+        rel_us = []
+        for _ in range(rounds):
+            r = rel.time("footprint") / rel.n_steps
+            rel_us.append(r * 1e6)
+            for name, (fn, args, n_steps) in calls.items():
+                args[ACC_ARG][:] = fresh[name]
+                t0 = time.thread_time()
+                fn(*args)
+                ratios[name].append((time.thread_time() - t0) / n_steps / r)
+    out = {"release_us_per_step_median": float(np.median(rel_us))}
+    for name, vals in ratios.items():
+        target_key = ("3d-2axle" if "3d" in name else "tractor-semitrailer-5axle"
+                      if "5axle" in name else "thesis-truck")
+        out[name] = {"ratio_median": float(np.median(vals)),
+                     "ratio_range": [float(min(vals)), float(max(vals))],
+                     "target_ratio": TARGETS_US[target_key] / REFERENCE_US_PER_STEP["footprint"]}
+    return out
+
+
+def cpu_model() -> str:
+    """The processor's model name (Linux: /proc/cpuinfo), else what `platform` knows: the
+    figures of different processors are not comparable, even at the same clock."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
 def simulate_cost(road, duration_s: float, repeats: int) -> dict[str, float]:
     """Best-of-`repeats` wall times of one whole job: `simulate` without records (what a sweep
     without PSDs runs: the measures are streamed), with records, then its PSDs."""
@@ -256,7 +332,7 @@ def main(argv: list[str] | None = None) -> dict:
         "benchmark": "kernel",
         "version": __version__,
         "host": platform.node(),
-        "cpu": platform.processor() or platform.machine(),
+        "cpu": cpu_model(),
         "cores": os.cpu_count(),
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "quick": ns.quick,
@@ -270,6 +346,37 @@ def main(argv: list[str] | None = None) -> dict:
                                          vehicle=VEHICLES[1])
     fig["footprint_3d"] = roll_cost(duration, repeats_kernel)
     fig["release"] = release_cost(road, CASE, duration, repeats_kernel)
+    # The specialised kernels compile in a fresh folder: their first call is their compile.
+    kernel_dir = tempfile.mkdtemp(prefix="bench-kernels-")
+    os.environ["TRUCKRIDE_KERNEL_CACHE"] = kernel_dir
+    special = {
+        "thesis_footprint_bare": kernel_args(road, "footprint", duration, "bare"),
+        "thesis_footprint_measures": kernel_args(road, "footprint", duration, "measures"),
+        "thesis_point_bare": kernel_args(road, "point", duration, "bare"),
+        "thesis_point_measures": kernel_args(road, "point", duration, "measures"),
+        "5axle_footprint_measures": kernel_args(road, "footprint", duration, "measures",
+                                                vehicle=VEHICLES[1]),
+    }
+    if not ns.quick:  # four sets with the search inlined: a 30 s compile, not for CI
+        special["3d_footprint_driver"] = roll_args("3d", "footprint", duration, "thesis-truck")
+    fig["specialised"] = {name: specialised_cost(a, sp, repeats_kernel)
+                          for name, (a, sp) in special.items()}
+    from truckride_sweep.model import kernel as general_kernel
+    from truckride_sweep.model import specialise
+
+    paired = {}
+    for label, key in (("thesis", "thesis_footprint_measures"),
+                       ("5axle", "5axle_footprint_measures"),
+                       ("3d", "3d_footprint_driver")):
+        if key not in special:
+            a, sp = roll_args("3d", "footprint", duration, "thesis-truck")
+        else:
+            a, sp = special[key]
+        paired[f"{label} general"] = (general_kernel.integrate, a, sp.n_steps)
+        if key in special:
+            fast = specialise.specialised_integrate(specialise.structure_of_call(a))
+            paired[f"{label} specialised"] = (fast, a, sp.n_steps)
+    fig["paired_release"] = paired_release(road, duration, repeats_kernel, paired)
     fig["job"] = simulate_cost(road, duration, repeats)
     fig["scipy_rk45"] = scipy_baseline(road, 0.25 if ns.quick else 1.0)
     fp_m = fig["footprint"]["measures"]
@@ -316,6 +423,43 @@ def main(argv: list[str] | None = None) -> dict:
             target = TARGETS_US[key] * factor
             rows.append((f"  {key}: target here (us)", f"{target:.3f}",
                          f"got {got:.3f} ({got / target:.2f}x)"))
+    sp = fig["specialised"]
+    rows.append(("specialised kernel (model/specialise.py)", "us / step",
+                 "vs general, compile"))
+    for name, label in (("thesis_footprint_bare", "  thesis foot-print, bare"),
+                        ("thesis_footprint_measures", "  thesis foot-print, measures"),
+                        ("thesis_point_bare", "  thesis point, bare"),
+                        ("thesis_point_measures", "  thesis point, measures"),
+                        ("5axle_footprint_measures", "  5-axle foot-print, measures"),
+                        ("3d_footprint_driver", "  2-axle 3-D, measures + driver")):
+        if name in sp:
+            r = sp[name]
+            rows.append((label, f"{r['us_per_step']:.3f}",
+                         f"{r['ratio_vs_general_median']:.2f}x, {r['compile_s']:.0f} s"))
+    for kind in ("footprint", "point"):
+        b, m = sp[f"thesis_{kind}_bare"], sp[f"thesis_{kind}_measures"]
+        rows.append((f"  measures: cost vs bare, {kind}",
+                     f"{m['us_per_step'] / b['us_per_step'] - 1.0:+.1%}", "best of each"))
+    if "unavailable" not in rel:
+        ratio = (sp["thesis_footprint_measures"]["us_per_step"]
+                 / rel["footprint"]["us_per_step"])
+        rows.append(("  thesis measures / release kernel", f"{ratio:.2f}x", "target <= 1.10x"))
+        for key, got in (("tractor-semitrailer-5axle", sp["5axle_footprint_measures"]),
+                         ("3d-2axle", sp.get("3d_footprint_driver"))):
+            if got is not None:
+                target = TARGETS_US[key] * rel["footprint"]["machine_factor"]
+                rows.append((f"  {key}: target here (us)", f"{target:.3f}",
+                             f"got {got['us_per_step']:.3f} "
+                             f"({got['us_per_step'] / target:.2f}x)"))
+    pr = fig["paired_release"]
+    if "unavailable" not in pr:
+        rows.append(("against the release kernel, in turn", "median",
+                     f"target (release {pr['release_us_per_step_median']:.3f})"))
+        for name, r in pr.items():
+            if isinstance(r, dict):
+                lo, hi = r["ratio_range"]
+                rows.append((f"  {name}, with measures", f"{r['ratio_median']:.2f}x",
+                             f"<= {r['target_ratio']:.2f}x ({lo:.2f}-{hi:.2f})"))
     rows += [
         ("RK4 steps / s / core, with measures", f"{fp_m['steps_per_s']:.3e}",
          f"{pt['measures']['steps_per_s']:.3e}"),
@@ -334,7 +478,7 @@ def main(argv: list[str] | None = None) -> dict:
         ("speed-up vs scipy RK45", f"{fig['speedup_vs_scipy']:.0f}x", ""),
     ]
     print(f"kernel benchmark: thesis truck, 80 km/h, medium road (0.05 m), dt 1 ms, unbalance + "
-          f"run-out on both axles; {fig['cores']} cores, best of {repeats}")
+          f"run-out on both axles; {fig['cores']} cores ({fig['cpu']}), best of {repeats}")
     print(f"{'figure':<44}{'foot-print':>14}{'point / note':>24}")
     for name, a, b in rows:
         print(f"{name:<44}{a:>14}{b:>24}")

@@ -57,19 +57,49 @@ def _spec_text(n: int, duration: float, run_in: float) -> str:
     return JOB_SPEC.format(n=n, duration=duration, run_in=run_in, phases=phases)
 
 
-def kernel_job_s(duration: float) -> dict[str, float]:
-    """Best wall time of one job's kernel call, bare and with the measures a sweep streams
-    (the single-core references)."""
-    from bench_kernel import kernel_cost
+#: The kernels a sweep can run (`run_sweep(kernel=...)`), each set beside its own bare call.
+VARIANTS = ("general", "specialised")
+
+
+def kernel_fn(args, variant: str):
+    """The kernel of a call: the general one or the one specialised to its structure."""
+    from truckride_sweep.model import kernel, specialise
+
+    if variant == "general":
+        return kernel.integrate
+    return specialise.specialised_integrate(specialise.structure_of_call(args))
+
+
+def kernel_job_s(duration: float, variant: str = "general",
+                 repeats: int = 15) -> dict[str, float]:
+    """Best wall time of one job's kernel call (`variant`), bare and with the measures a
+    sweep streams, timed in turn (the single-core references)."""
+    from bench_kernel import ACC_ARG, kernel_args
 
     from truckride_sweep.roads.shipped import load_road
 
-    cost = kernel_cost(load_road("medium"), "footprint", duration, repeats=15)
-    return {"bare": cost["bare"]["wall_s"], "measures": cost["measures"]["wall_s"]}
+    road = load_road("medium")
+    out = {}
+    calls = {name: kernel_args(road, "footprint", duration, name)[0]
+             for name in ("bare", "measures")}
+    fns = {name: kernel_fn(args, variant) for name, args in calls.items()}
+    fresh = {name: args[ACC_ARG].copy() for name, args in calls.items()}
+    for name in calls:
+        fns[name](*calls[name])  # compile / load
+        out[name] = float("inf")
+    for _ in range(repeats):
+        for name, args in calls.items():
+            args[ACC_ARG][:] = fresh[name]
+            t0 = time.perf_counter()
+            fns[name](*args)
+            out[name] = min(out[name], time.perf_counter() - t0)
+    return out
 
 
-def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path) -> dict[str, float]:
-    """Steady-state jobs per second of run_sweep on `n_workers` loky workers."""
+def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path,
+               variant: str = "general") -> dict[str, float]:
+    """Steady-state jobs per second of run_sweep on `n_workers` loky workers, on the
+    kernel `variant`."""
     from truckride_sweep.sweep.execute import run_sweep
     from truckride_sweep.sweep.plan import make_plan
     from truckride_sweep.sweep.spec import parse_spec
@@ -79,12 +109,14 @@ def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path) -> dict[
         return make_plan(spec)
 
     t0 = time.perf_counter()
-    run_sweep(plan_of(2 * n_workers, f"warm{n_workers}"), tmp / f"warm-{n_workers}",
-              n_jobs=n_workers, progress=False)
+    run_sweep(plan_of(2 * n_workers, f"warm{n_workers}{variant}"),
+              tmp / f"warm-{n_workers}-{variant}", n_jobs=n_workers, progress=False,
+              kernel=variant)
     warm_s = time.perf_counter() - t0
-    plan = plan_of(n_jobs, f"run{n_workers}")
+    plan = plan_of(n_jobs, f"run{n_workers}{variant}")
     t0 = time.perf_counter()
-    summary = run_sweep(plan, tmp / f"run-{n_workers}", n_jobs=n_workers, progress=False)
+    summary = run_sweep(plan, tmp / f"run-{n_workers}-{variant}", n_jobs=n_workers,
+                        progress=False, kernel=variant)
     wall = time.perf_counter() - t0
     assert summary.n_failed == 0 and summary.n_run == n_jobs
     return {"workers": n_workers, "jobs": n_jobs, "wall_s": wall, "jobs_per_s": n_jobs / wall,
@@ -92,7 +124,7 @@ def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path) -> dict[
 
 
 def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration: float,
-                      tmp: Path) -> dict[str, float]:
+                      tmp: Path, variant: str = "general") -> dict[str, float]:
     """Sweep throughput against the kernel measured side by side: each round times the same
     number of bare kernel calls, a sweep of `jobs_per_round` x `n_workers` jobs (a fresh
     folder) and as many kernel calls with the streamed measures, in turn, so that both see the
@@ -100,7 +132,6 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
     (sweep jobs/s) / (n_workers x kernel jobs/s), with the kernel's mean time per call."""
     from bench_kernel import ACC_ARG, kernel_args
 
-    from truckride_sweep.model import kernel
     from truckride_sweep.roads.shipped import load_road
     from truckride_sweep.sweep.execute import run_sweep
     from truckride_sweep.sweep.plan import make_plan
@@ -110,26 +141,29 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
     calls = {name: kernel_args(road, "footprint", duration, name)[0]
              for name in ("bare", "measures")}
     fresh = {name: args[ACC_ARG].copy() for name, args in calls.items()}
+    fns = {name: kernel_fn(args, variant) for name, args in calls.items()}
 
     def kernel_s(name: str, n: int) -> float:
-        args = calls[name]
+        args, fn = calls[name], fns[name]
         t0 = time.perf_counter()
         for _ in range(n):
             args[ACC_ARG][:] = fresh[name]
-            kernel.integrate(*args)
+            fn(*args)
         return (time.perf_counter() - t0) / n
 
     n = jobs_per_round * n_workers
     warm = make_plan(parse_spec(_spec_text(2 * n_workers, duration, 3.0), source="pw.toml",
                                 base_dir=tmp))
-    run_sweep(warm, tmp / f"pair-warm-{n_workers}", n_jobs=n_workers, progress=False)
+    run_sweep(warm, tmp / f"pair-warm-{n_workers}-{variant}", n_jobs=n_workers, progress=False,
+              kernel=variant)
     eff_bare, eff_meas, sweep_job_s, bare_s, meas_s = [], [], [], [], []
     for r in range(rounds):
         b = kernel_s("bare", jobs_per_round)
-        plan = make_plan(parse_spec(_spec_text(n, duration, 3.0), source=f"p{n_workers}-{r}.toml",
-                                    base_dir=tmp))
+        plan = make_plan(parse_spec(_spec_text(n, duration, 3.0),
+                                    source=f"p{n_workers}-{r}{variant}.toml", base_dir=tmp))
         t0 = time.perf_counter()
-        res = run_sweep(plan, tmp / f"pair-{n_workers}-{r}", n_jobs=n_workers, progress=False)
+        res = run_sweep(plan, tmp / f"pair-{n_workers}-{r}-{variant}", n_jobs=n_workers,
+                        progress=False, kernel=variant)
         wall = time.perf_counter() - t0
         assert res.n_failed == 0 and res.n_run == n
         m = kernel_s("measures", jobs_per_round)
@@ -140,7 +174,7 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
         bare_s.append(b)
         meas_s.append(m)
     med = statistics.median
-    return {"workers": n_workers, "jobs_per_round": n, "rounds": rounds,
+    return {"variant": variant, "workers": n_workers, "jobs_per_round": n, "rounds": rounds,
             "sweep_s_per_job": med(sweep_job_s), "bare_kernel_s": med(bare_s),
             "measures_kernel_s": med(meas_s), "efficiency_vs_kernel": med(eff_bare),
             "efficiency_vs_kernel_with_measures": med(eff_meas),
@@ -204,48 +238,58 @@ def main(argv: list[str] | None = None) -> dict:
     fig: dict = {"benchmark": "sweep", "version": __version__, "host": platform.node(),
                  "cores": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
                  "quick": ns.quick, "job": f"{duration:g}+3 s at 80 km/h on medium, dt 1 ms"}
-    kernel_s = kernel_job_s(duration)
-    fig["kernel_job_s"] = kernel_s["bare"]
-    fig["kernel_with_measures_job_s"] = kernel_s["measures"]
-    kernel_rate = 1.0 / kernel_s["bare"]
-    stream_rate = 1.0 / kernel_s["measures"]
+    # the specialised kernels compile in a fresh folder (in the warm-up, not in the figures)
+    os.environ.setdefault("TRUCKRIDE_KERNEL_CACHE", tempfile.mkdtemp(prefix="bench-kernels-"))
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        fig["workers_1"] = throughput(1, n1, duration, tmp)
-        fig["workers_2"] = throughput(2, n2, duration, tmp)
-        for key, n in (("workers_1", 1), ("workers_2", 2)):
-            fig[key]["efficiency_vs_kernel"] = fig[key]["jobs_per_s"] / (n * kernel_rate)
-            fig[key]["efficiency_vs_kernel_with_measures"] = (
-                fig[key]["jobs_per_s"] / (n * stream_rate))
-        rounds, per_round = (2, 10) if ns.quick else (4, 60)
-        fig["paired"] = [paired_efficiency(w, per_round, rounds, duration, tmp)
-                         for w in (1, 2)]
+        for variant in VARIANTS:
+            kernel_s = kernel_job_s(duration, variant)
+            v = fig[variant] = {"kernel_job_s": kernel_s["bare"],
+                                "kernel_with_measures_job_s": kernel_s["measures"]}
+            kernel_rate = 1.0 / kernel_s["bare"]
+            stream_rate = 1.0 / kernel_s["measures"]
+            v["workers_1"] = throughput(1, n1, duration, tmp, variant)
+            v["workers_2"] = throughput(2, n2, duration, tmp, variant)
+            for key, n in (("workers_1", 1), ("workers_2", 2)):
+                v[key]["efficiency_vs_kernel"] = v[key]["jobs_per_s"] / (n * kernel_rate)
+                v[key]["efficiency_vs_kernel_with_measures"] = (
+                    v[key]["jobs_per_s"] / (n * stream_rate))
+            rounds, per_round = (2, 10) if ns.quick else (4, 60)
+            v["paired"] = [paired_efficiency(w, per_round, rounds, duration, tmp, variant)
+                           for w in (1, 2)]
         fig["memory"] = [peak_memory(n, tmp) for n in ((300, 3000) if ns.quick
                                                       else (1000, 10000))]
 
     print(f"sweep benchmark: {fig['job']}, measures + Parquet, loky; {fig['cores']} cores")
-    print(f"kernel, one core: bare {fig['kernel_job_s'] * 1e3:.2f} ms/job = {kernel_rate:.1f} "
-          f"jobs/s; with the streamed measures {kernel_s['measures'] * 1e3:.2f} ms/job = "
-          f"{stream_rate:.1f} jobs/s")
-    print(f"{'workers':>8}{'jobs':>8}{'wall s':>9}{'jobs/s':>9}{'vs N x bare':>13}"
-          f"{'vs N x kernel+measures':>24}{'warm-up s':>11}")
-    for key in ("workers_1", "workers_2"):
-        r = fig[key]
-        print(f"{r['workers']:>8}{r['jobs']:>8}{r['wall_s']:>9.2f}{r['jobs_per_s']:>9.1f}"
-              f"{r['efficiency_vs_kernel']:>13.1%}"
-              f"{r['efficiency_vs_kernel_with_measures']:>24.1%}{r['warmup_s']:>11.2f}")
-    print("side by side (each round: bare kernel calls, the sweep, kernel + measures calls; "
-          "median over rounds):")
-    print(f"{'workers':>8}{'jobs':>8}{'sweep ms/job':>14}{'bare ms':>9}{'+meas ms':>10}"
-          f"{'vs N x bare':>13}{'vs N x kernel+measures':>24}")
-    for r in fig["paired"]:
-        lo, hi = r["efficiency_vs_kernel_range"]
-        print(f"{r['workers']:>8}{r['jobs_per_round']:>8}{r['sweep_s_per_job'] * 1e3:>14.2f}"
-              f"{r['bare_kernel_s'] * 1e3:>9.2f}{r['measures_kernel_s'] * 1e3:>10.2f}"
-              f"{r['efficiency_vs_kernel']:>13.1%}"
-              f"{r['efficiency_vs_kernel_with_measures']:>24.1%}   (bare: {lo:.1%}-{hi:.1%})")
-    print(f"parallel speed-up 2 vs 1 worker: "
-          f"{fig['workers_2']['jobs_per_s'] / fig['workers_1']['jobs_per_s']:.2f}x")
+    for variant in VARIANTS:
+        v = fig[variant]
+        print(f"== {variant} kernel, one core: bare {v['kernel_job_s'] * 1e3:.2f} ms/job = "
+              f"{1.0 / v['kernel_job_s']:.1f} jobs/s; with the streamed measures "
+              f"{v['kernel_with_measures_job_s'] * 1e3:.2f} ms/job = "
+              f"{1.0 / v['kernel_with_measures_job_s']:.1f} jobs/s")
+        print(f"{'workers':>8}{'jobs':>8}{'wall s':>9}{'jobs/s':>9}{'vs N x bare':>13}"
+              f"{'vs N x kernel+measures':>24}{'warm-up s':>11}")
+        for key in ("workers_1", "workers_2"):
+            r = v[key]
+            print(f"{r['workers']:>8}{r['jobs']:>8}{r['wall_s']:>9.2f}{r['jobs_per_s']:>9.1f}"
+                  f"{r['efficiency_vs_kernel']:>13.1%}"
+                  f"{r['efficiency_vs_kernel_with_measures']:>24.1%}{r['warmup_s']:>11.2f}")
+        print("side by side (each round: bare kernel calls, the sweep, kernel + measures "
+              "calls; median over rounds):")
+        print(f"{'workers':>8}{'jobs':>8}{'sweep ms/job':>14}{'bare ms':>9}{'+meas ms':>10}"
+              f"{'vs N x bare':>13}{'vs N x kernel+measures':>24}")
+        for r in v["paired"]:
+            lo, hi = r["efficiency_vs_kernel_range"]
+            print(f"{r['workers']:>8}{r['jobs_per_round']:>8}"
+                  f"{r['sweep_s_per_job'] * 1e3:>14.2f}"
+                  f"{r['bare_kernel_s'] * 1e3:>9.2f}{r['measures_kernel_s'] * 1e3:>10.2f}"
+                  f"{r['efficiency_vs_kernel']:>13.1%}"
+                  f"{r['efficiency_vs_kernel_with_measures']:>24.1%}   "
+                  f"(bare: {lo:.1%}-{hi:.1%})")
+        p1, p2 = v["paired"]
+        print(f"parallel speed-up 2 vs 1 worker: "
+              f"{v['workers_2']['jobs_per_s'] / v['workers_1']['jobs_per_s']:.2f}x "
+              f"(side by side: {p1['sweep_s_per_job'] / p2['sweep_s_per_job']:.2f}x)")
     for m in fig["memory"]:
         print(f"peak RSS of 'sweep run -j 2' on {m['jobs']:>6} short jobs: "
               f"{m['peak_rss_mb']:7.0f} MB ({m['wall_s']:.1f} s)")

@@ -38,7 +38,10 @@ RELEASE_COMMIT = "f76c99f1d636512d3367f5bae2b29d9dd7844d57"
 REFERENCE_US_PER_STEP = {"footprint": 0.2512791212266717, "point": 0.052998545442912444}
 
 # Runs inside the release package (its own modules, its own numba cache): the case of
-# bench_kernel.CASE on the road the parent saved, best thread CPU time of each tire model.
+# bench_kernel.CASE on the road the parent saved. It compiles both tire models, prints
+# "ready" and the number of steps, then for each line "footprint" or "point" on its stdin
+# runs that kernel once and prints the thread CPU time it took (the parent interleaves these
+# calls with today's kernel).
 _SNIPPET = """
 import json, sys, time
 import numpy as np
@@ -59,20 +62,84 @@ z = prepare_road(road.elevation_m, road.spacing_m, 20.0)
 aux = road_tables(z, truck.wheel_radius_m, road.spacing_m)
 exc = pack_excitations(truck.wheel_radius_m,
                        {k: v for k, v in case.items() if k not in ("speed_kmh", "dt_s")})
-out = {"n_steps": span.n_steps}
+calls = {}
 for name in ("footprint", "point"):
     # record_every = n_steps: two records, as close to "nothing recorded" as it allows.
-    args = (z, road.spacing_m, aux, pack_vehicle(truck), exc, span.speed_ms, span.x0_m,
-            span.dt_s, span.n_steps, span.n_steps, kernel.TIRE_MODELS[name], np.zeros(8))
+    calls[name] = (z, road.spacing_m, aux, pack_vehicle(truck), exc, span.speed_ms,
+                   span.x0_m, span.dt_s, span.n_steps, span.n_steps,
+                   kernel.TIRE_MODELS[name], np.zeros(8))
+    kernel.integrate(*calls[name])
+print("ready", span.n_steps, flush=True)
+for line in sys.stdin:
+    args = calls[line.strip()]
+    t0 = time.thread_time()
     kernel.integrate(*args)
-    best = float("inf")
-    for _ in range(spec["repeats"]):
-        t0 = time.thread_time()
-        kernel.integrate(*args)
-        best = min(best, time.thread_time() - t0)
-    out[name] = best / span.n_steps * 1e6
-print(json.dumps(out))
+    print(time.thread_time() - t0, flush=True)
 """
+
+
+class ReleaseKernel:
+    """The release kernel in a process of its own, timed on request (a context manager).
+
+    ``with ReleaseKernel(road, case, duration_s) as rel:`` extracts the release package from
+    the repository's history, starts it on the case and compiles it; ``rel.time(name)`` (name
+    "footprint" or "point") runs it once and returns its thread CPU time in seconds, so that a
+    caller can time it in turn with today's kernel under the same load. ``rel.unavailable``
+    holds the reason when it could not start (then ``time`` must not be called).
+    """
+
+    def __init__(self, road, case: dict, duration_s: float):
+        self.road, self.case, self.duration_s = road, case, duration_s
+        self.unavailable: str | None = None
+        self.n_steps = 0
+        self._proc = None
+        self._tmp = None
+
+    def __enter__(self) -> ReleaseKernel:
+        self._tmp = tempfile.TemporaryDirectory()
+        tmp_path = Path(self._tmp.name)
+        archive = tmp_path / "release.tar"
+        try:
+            subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", "-o",
+                            str(archive), RELEASE_COMMIT, "truckride_sweep"],
+                           check=True, capture_output=True)
+        except (OSError, subprocess.CalledProcessError) as exc:
+            self.unavailable = (f"the release commit {RELEASE_COMMIT[:7]} is not in this "
+                                f"checkout's history ({exc})")
+            return self
+        with tarfile.open(archive) as tar:
+            tar.extractall(tmp_path / "src", filter="data")
+        np.save(tmp_path / "road.npy", np.asarray(self.road.elevation_m, dtype=np.float64))
+        spec = {"road": str(tmp_path / "road.npy"), "spacing_m": self.road.spacing_m,
+                "case": self.case, "duration_s": self.duration_s}
+        # The release package alone on the path, with a numba cache of its own: neither
+        # today's package nor its cache can be picked up.
+        env = {**os.environ, "PYTHONPATH": str(tmp_path / "src"),
+               "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
+        self._proc = subprocess.Popen(
+            [sys.executable, "-c", _SNIPPET, json.dumps(spec)], env=env, cwd=tmp_path,
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        first = self._proc.stdout.readline().split()
+        if not first or first[0] != "ready":
+            err = self._proc.stderr.read().strip().splitlines() or ["no output"]
+            self.unavailable = f"the release kernel did not run: {err[-1]}"
+        else:
+            self.n_steps = int(first[1])
+        return self
+
+    def time(self, name: str) -> float:
+        """Thread CPU seconds of one run of the release kernel with tire model `name`."""
+        self._proc.stdin.write(name + "\n")
+        self._proc.stdin.flush()
+        return float(self._proc.stdout.readline())
+
+    def __exit__(self, *exc) -> None:
+        if self._proc is not None:
+            self._proc.stdin.close()
+            self._proc.wait(timeout=60)
+            self._proc.stdout.close()
+            self._proc.stderr.close()
+        self._tmp.cleanup()
 
 
 def release_cost(road, case: dict, duration_s: float, repeats: int) -> dict:
@@ -95,31 +162,13 @@ def release_cost(road, case: dict, duration_s: float, repeats: int) -> dict:
         ``us_per_step`` and ``machine_factor`` per tire model (this machine's cost over the
         reference machine's), or ``unavailable`` with the reason.
     """
-    with tempfile.TemporaryDirectory() as tmp:
-        tmp_path = Path(tmp)
-        archive = tmp_path / "release.tar"
-        try:
-            subprocess.run(["git", "-C", str(ROOT), "archive", "--format=tar", "-o",
-                            str(archive), RELEASE_COMMIT, "truckride_sweep"],
-                           check=True, capture_output=True)
-        except (OSError, subprocess.CalledProcessError) as exc:
-            return {"unavailable": f"the release commit {RELEASE_COMMIT[:7]} is not in this "
-                                   f"checkout's history ({exc})"}
-        with tarfile.open(archive) as tar:
-            tar.extractall(tmp_path / "src", filter="data")
-        np.save(tmp_path / "road.npy", np.asarray(road.elevation_m, dtype=np.float64))
-        spec = {"road": str(tmp_path / "road.npy"), "spacing_m": road.spacing_m,
-                "case": case, "duration_s": duration_s, "repeats": repeats}
-        # The release package alone on the path, with a numba cache of its own: neither
-        # today's package nor its cache can be picked up.
-        env = {**os.environ, "PYTHONPATH": str(tmp_path / "src"),
-               "NUMBA_CACHE_DIR": str(tmp_path / "cache")}
-        res = subprocess.run([sys.executable, "-c", _SNIPPET, json.dumps(spec)], env=env,
-                             capture_output=True, text=True, cwd=tmp)
-        if res.returncode != 0:
-            last = (res.stderr.strip().splitlines() or ["no output"])[-1]
-            return {"unavailable": f"the release kernel did not run: {last}"}
-        got = json.loads(res.stdout.strip().splitlines()[-1])
+    with ReleaseKernel(road, case, duration_s) as rel:
+        if rel.unavailable:
+            return {"unavailable": rel.unavailable}
+        got = {"n_steps": rel.n_steps}
+        for name in REFERENCE_US_PER_STEP:
+            best = min(rel.time(name) for _ in range(repeats))
+            got[name] = best / rel.n_steps * 1e6
     out: dict = {"commit": RELEASE_COMMIT, "n_steps": got["n_steps"]}
     for name, ref in REFERENCE_US_PER_STEP.items():
         out[name] = {"us_per_step": got[name], "reference_us_per_step": ref,
