@@ -232,6 +232,7 @@ def paired_release(road, duration_s: float, rounds: int, calls: dict) -> dict:
         for fn, args, _ in calls.values():
             fn(*args)
         ratios: dict[str, list[float]] = {name: [] for name in calls}
+        best = dict.fromkeys(calls, float("inf"))
         rel_us = []
         for _ in range(rounds):
             r = rel.time("footprint") / rel.n_steps
@@ -240,13 +241,21 @@ def paired_release(road, duration_s: float, rounds: int, calls: dict) -> dict:
                 args[ACC_ARG][:] = fresh[name]
                 t0 = time.thread_time()
                 fn(*args)
-                ratios[name].append((time.thread_time() - t0) / n_steps / r)
-    out = {"release_us_per_step_median": float(np.median(rel_us))}
+                us = (time.thread_time() - t0) / n_steps
+                ratios[name].append(us / r)
+                best[name] = min(best[name], us * 1e6)
+    # A guest's CPU clock also counts the time the host takes the core away, so on a shared
+    # machine single runs carry spikes of tens of per cent: the median of the paired ratios
+    # and the ratio of the best runs of the same span are both given.
+    out = {"release_us_per_step_median": float(np.median(rel_us)),
+           "release_us_per_step_best": float(min(rel_us))}
     for name, vals in ratios.items():
         target_key = ("3d-2axle" if "3d" in name else "tractor-semitrailer-5axle"
                       if "5axle" in name else "thesis-truck")
         out[name] = {"ratio_median": float(np.median(vals)),
                      "ratio_range": [float(min(vals)), float(max(vals))],
+                     "us_per_step_best": best[name],
+                     "ratio_of_best": best[name] / min(rel_us),
                      "target_ratio": TARGETS_US[target_key] / REFERENCE_US_PER_STEP["footprint"]}
     return out
 
@@ -326,7 +335,8 @@ def main(argv: list[str] | None = None) -> dict:
     from truckride_sweep.roads.shipped import load_road
 
     road = load_road("medium")
-    duration = 10.0 if ns.quick else 30.0
+    # 25 s: the five-axle vehicle needs its own length of road after 28 s at 80 km/h on medium
+    duration = 10.0 if ns.quick else 25.0
     repeats = 3 if ns.quick else 7
     fig: dict = {
         "benchmark": "kernel",
@@ -354,10 +364,10 @@ def main(argv: list[str] | None = None) -> dict:
         "thesis_footprint_measures": kernel_args(road, "footprint", duration, "measures"),
         "thesis_point_bare": kernel_args(road, "point", duration, "bare"),
         "thesis_point_measures": kernel_args(road, "point", duration, "measures"),
-        "5axle_footprint_measures": kernel_args(road, "footprint", duration, "measures",
-                                                vehicle=VEHICLES[1]),
     }
-    if not ns.quick:  # four sets with the search inlined: a 30 s compile, not for CI
+    if not ns.quick:  # four or five sets with the search inlined: 40 s compiles, not for CI
+        special["5axle_footprint_measures"] = kernel_args(road, "footprint", duration,
+                                                          "measures", vehicle=VEHICLES[1])
         special["3d_footprint_driver"] = roll_args("3d", "footprint", duration, "thesis-truck")
     fig["specialised"] = {name: specialised_cost(a, sp, repeats_kernel)
                           for name, (a, sp) in special.items()}
@@ -365,13 +375,14 @@ def main(argv: list[str] | None = None) -> dict:
     from truckride_sweep.model import specialise
 
     paired = {}
+    general_only = {"5axle_footprint_measures": kernel_args(road, "footprint", duration,
+                                                            "measures", vehicle=VEHICLES[1]),
+                    "3d_footprint_driver": roll_args("3d", "footprint", duration,
+                                                     "thesis-truck")}
     for label, key in (("thesis", "thesis_footprint_measures"),
                        ("5axle", "5axle_footprint_measures"),
                        ("3d", "3d_footprint_driver")):
-        if key not in special:
-            a, sp = roll_args("3d", "footprint", duration, "thesis-truck")
-        else:
-            a, sp = special[key]
+        a, sp = special[key] if key in special else general_only[key]
         paired[f"{label} general"] = (general_kernel.integrate, a, sp.n_steps)
         if key in special:
             fast = specialise.specialised_integrate(specialise.structure_of_call(a))
@@ -444,7 +455,7 @@ def main(argv: list[str] | None = None) -> dict:
         ratio = (sp["thesis_footprint_measures"]["us_per_step"]
                  / rel["footprint"]["us_per_step"])
         rows.append(("  thesis measures / release kernel", f"{ratio:.2f}x", "target <= 1.10x"))
-        for key, got in (("tractor-semitrailer-5axle", sp["5axle_footprint_measures"]),
+        for key, got in (("tractor-semitrailer-5axle", sp.get("5axle_footprint_measures")),
                          ("3d-2axle", sp.get("3d_footprint_driver"))):
             if got is not None:
                 target = TARGETS_US[key] * rel["footprint"]["machine_factor"]
@@ -453,13 +464,13 @@ def main(argv: list[str] | None = None) -> dict:
                              f"({got['us_per_step'] / target:.2f}x)"))
     pr = fig["paired_release"]
     if "unavailable" not in pr:
-        rows.append(("against the release kernel, in turn", "median",
-                     f"target (release {pr['release_us_per_step_median']:.3f})"))
+        rows.append(("against the release kernel, in turn", "median / best",
+                     f"target (release {pr['release_us_per_step_best']:.3f} us)"))
         for name, r in pr.items():
             if isinstance(r, dict):
-                lo, hi = r["ratio_range"]
-                rows.append((f"  {name}, with measures", f"{r['ratio_median']:.2f}x",
-                             f"<= {r['target_ratio']:.2f}x ({lo:.2f}-{hi:.2f})"))
+                rows.append((f"  {name}, with measures",
+                             f"{r['ratio_median']:.2f} / {r['ratio_of_best']:.2f}x",
+                             f"<= {r['target_ratio']:.2f}x ({r['us_per_step_best']:.3f} us)"))
     rows += [
         ("RK4 steps / s / core, with measures", f"{fp_m['steps_per_s']:.3e}",
          f"{pt['measures']['steps_per_s']:.3e}"),

@@ -94,9 +94,16 @@ class ReleaseKernel:
         self.n_steps = 0
         self._proc = None
         self._tmp = None
+        self._affinity = None
 
     def __enter__(self) -> ReleaseKernel:
         self._tmp = tempfile.TemporaryDirectory()
+        if hasattr(os, "sched_setaffinity"):
+            # Both processes on one core (the release process inherits it): each call then
+            # runs on the core the other has just kept busy, not on an idle core still
+            # raising its clock, which would favour whichever kernel runs in the busy process.
+            self._affinity = os.sched_getaffinity(0)
+            os.sched_setaffinity(0, {min(self._affinity)})
         tmp_path = Path(self._tmp.name)
         archive = tmp_path / "release.tar"
         try:
@@ -134,6 +141,8 @@ class ReleaseKernel:
         return float(self._proc.stdout.readline())
 
     def __exit__(self, *exc) -> None:
+        if self._affinity is not None:
+            os.sched_setaffinity(0, self._affinity)
         if self._proc is not None:
             self._proc.stdin.close()
             self._proc.wait(timeout=60)
