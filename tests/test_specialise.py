@@ -231,3 +231,21 @@ def test_sweep_on_either_kernel_writes_the_same_table(tmp_path):
     assert res.exit_code == 2
     assert "kernel" in res.output and "Traceback" not in res.output
     assert not (tmp_path / "x").exists()
+
+
+def test_unwritable_kernel_folder_is_one_sentence_and_writes_no_results(tmp_path, monkeypatch):
+    """A kernel folder that cannot be made (a file in the way): `sweep run --kernel
+    specialised` says so in one sentence naming the folder and the fix, exits 2, and leaves no
+    results folder behind (the kernels are prepared before anything is written)."""
+    _plan(tmp_path, 2)
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("x")
+    monkeypatch.setenv(specialise.CACHE_ENV, str(blocker / "kernels"))
+    specialise._load.cache_clear()  # not the kernel an earlier test loaded from elsewhere
+    out = tmp_path / "out"
+    res = CliRunner().invoke(app, ["run", str(tmp_path / "s.toml"), "--out", str(out),
+                                   "-j", "1", "--no-progress", "--kernel", "specialised"])
+    assert res.exit_code == 2, res.output
+    assert "cannot write the specialised kernel" in res.output
+    assert specialise.CACHE_ENV in res.output and "Traceback" not in res.output
+    assert not out.exists(), sorted(p.name for p in out.iterdir())

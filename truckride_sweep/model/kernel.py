@@ -148,17 +148,30 @@ def _scatter(ci, cv, c0, nc, f, dy, off):
 
 
 @njit(nogil=True, cache=True)
+def vector_kind(chunk_v, c0, nc):
+    """Kind of the sparse vector in chunks c0 .. c0+nc-1: `K_ONE` (one entry: the padding of
+    a chunk follows its entries), `K_CHUNK1`, `K_CHUNK2` or `K_CHUNKED` (more than two
+    chunks); `_pack_vector` and `model.specialise` both go by it."""
+    if nc == 1 and chunk_v[c0, 1] == 0.0:
+        return K_ONE
+    if nc > 2:
+        return K_CHUNKED
+    return K_CHUNK1 if nc == 1 else K_CHUNK2
+
+
+@njit(nogil=True, cache=True)
 def _pack_vector(chunk_i, chunk_v, c0, nc, off, ri, b, rv, bv):
     """Kind of the sparse vector in chunks c0 .. c0+nc-1, its indices (+ off) and values
     written into ``ri[b:]``, ``rv[bv:]`` (for `K_CHUNKED`: c0 and nc in ``ri[b:b+2]``)."""
-    if nc == 1 and chunk_v[c0, 1] == 0.0:
-        # One entry (the padding of a chunk follows its entries): its padding would only add
-        # exact zeros, through a chain of three dependent fused multiply-adds on the critical
-        # path of the contact search, or into the sinks for a B vector.
+    kind = vector_kind(chunk_v, c0, nc)
+    if kind == K_ONE:
+        # Its padding would only add exact zeros, through a chain of three dependent fused
+        # multiply-adds on the critical path of the contact search, or into the sinks for a
+        # B vector.
         ri[b] = off + chunk_i[c0, 0]
         rv[bv] = chunk_v[c0, 0]
         return K_ONE
-    if nc > 2:
+    if kind == K_CHUNKED:
         ri[b] = c0
         ri[b + 1] = nc
         return K_CHUNKED
@@ -166,7 +179,7 @@ def _pack_vector(chunk_i, chunk_v, c0, nc, off, ri, b, rv, bv):
         for m in range(CHUNK):
             ri[b + CHUNK * c + m] = off + chunk_i[c0 + c, m]
             rv[bv + CHUNK * c + m] = chunk_v[c0 + c, m]
-    return K_CHUNK1 if nc == 1 else K_CHUNK2
+    return kind
 
 
 @njit(nogil=True, cache=True)

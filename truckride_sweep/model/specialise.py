@@ -68,7 +68,8 @@ def _vector(chunk_i: np.ndarray, chunk_v: np.ndarray, c0: int, nc: int,
     every entry whose value is not an exact zero, in the order the general kernel sums them;
     a position p < 0 means ``chunk_v.flat[-1 - p]`` (a long vector read through the chunk
     tables), else the slot of the record's value (relative to the vector's first value)."""
-    kind_one = nc == 1 and chunk_v[c0, 1] == 0.0
+    kind = kernel.vector_kind(chunk_v, int(c0), int(nc))
+    kind_one = kind == kernel.K_ONE
     out: list = [kind_one]
     for c in range(nc):
         for m in range(kernel.CHUNK):
@@ -77,7 +78,8 @@ def _vector(chunk_i: np.ndarray, chunk_v: np.ndarray, c0: int, nc: int,
             v = chunk_v[c0 + c, m]
             if v == 0.0:
                 continue
-            pos = kernel.CHUNK * c + m if nc <= 2 else -1 - (kernel.CHUNK * (c0 + c) + m)
+            pos = (-1 - (kernel.CHUNK * (c0 + c) + m) if kind == kernel.K_CHUNKED
+                   else kernel.CHUNK * c + m)
             out.append((offset + int(chunk_i[c0 + c, m]), pos))
     return tuple(out)
 

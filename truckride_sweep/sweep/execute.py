@@ -493,6 +493,11 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
                 done = _done_rows(scan, plan_ids, psd_key, retry_before)
                 pending = [j for j in all_jobs if j["job_id"] not in done.index]
                 track.n_done = len(all_jobs) - len(pending)
+                # the kernels first: a kernel that cannot be written or compiled stops the run
+                # before anything is written in the results folder
+                pending, to_compile = assign_kernels(pending, plan.roads, kernel)
+                warm_specialised(to_compile, note)
+                n_specialised += sum(1 for j in pending if "kernel_variant" in j)
                 if pending and parallel_kwargs is None:
                     # connect to the backend before writing anything, so that a bad address
                     # leaves no half-made results directory
@@ -525,9 +530,6 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
                         note(handle_damage(parts, exc))
                         continue
                     break
-                pending, to_compile = assign_kernels(pending, plan.roads, kernel)
-                warm_specialised(to_compile, note)
-                n_specialised += sum(1 for j in pending if "kernel_variant" in j)
                 job_s = plan.estimate_runtime_s(1) / max(1, plan.n_jobs)
                 b_used = batch_size or default_batch_size(len(pending), n_workers_used, job_s)
                 batches = [pending[i:i + b_used] for i in range(0, len(pending), b_used)]
