@@ -249,3 +249,18 @@ def test_unwritable_kernel_folder_is_one_sentence_and_writes_no_results(tmp_path
     assert "cannot write the specialised kernel" in res.output
     assert specialise.CACHE_ENV in res.output and "Traceback" not in res.output
     assert not out.exists(), sorted(p.name for p in out.iterdir())
+
+
+def test_module_name_follows_the_sources(monkeypatch):
+    """A changed generator or source gives the structure another module (numba's cache checks
+    only the generated file's time stamp, so a stale kernel must never share a name)."""
+    structure = specialise.structure_for(get_preset("thesis-truck"), "point")
+    before = specialise.module_path(structure)
+    monkeypatch.setattr(specialise, "_GENERATOR_VERSION", specialise._GENERATOR_VERSION + 1)
+    specialise._code_stamp.cache_clear()
+    try:
+        assert specialise.module_path(structure) != before
+    finally:
+        monkeypatch.undo()
+        specialise._code_stamp.cache_clear()
+    assert specialise.module_path(structure) == before

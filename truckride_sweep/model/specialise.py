@@ -32,9 +32,10 @@ import numba
 import numpy as np
 from filelock import FileLock
 
+from truckride_sweep.core import pointers
 from truckride_sweep.core.atomic import atomic_write
 from truckride_sweep.core.errors import InputError
-from truckride_sweep.measures import stream
+from truckride_sweep.measures import filters, stream
 from truckride_sweep.model import contact, excitations, kernel
 from truckride_sweep.model.assembly import kernel_tables_of
 
@@ -110,10 +111,12 @@ def structure_of(arrays: tuple[np.ndarray, ...], n_q: int, n_y: int, n_ax: int,
 
 @lru_cache(maxsize=1)
 def _code_stamp() -> str:
-    """Hash of the sources the generated kernel is made of: a change to any of them gives
-    new module names, so a stale compiled kernel is never loaded."""
+    """Hash of the sources the generated kernel is made of, the jitted functions it inlines
+    included: a change to any of them gives new module names, so a stale compiled kernel is
+    never loaded (numba's own cache checks only the generated file's time stamp)."""
     h = hashlib.sha256(str(_GENERATOR_VERSION).encode())
-    for mod in (kernel, contact, stream, excitations, sys.modules[__name__]):
+    for mod in (kernel, contact, stream, filters, excitations, pointers,
+                sys.modules[__name__]):
         h.update(Path(mod.__file__).read_bytes())
     return h.hexdigest()[:16]
 
