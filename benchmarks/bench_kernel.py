@@ -451,17 +451,7 @@ def main(argv: list[str] | None = None) -> dict:
         b, m = sp[f"thesis_{kind}_bare"], sp[f"thesis_{kind}_measures"]
         rows.append((f"  measures: cost vs bare, {kind}",
                      f"{m['us_per_step'] / b['us_per_step'] - 1.0:+.1%}", "best of each"))
-    if "unavailable" not in rel:
-        ratio = (sp["thesis_footprint_measures"]["us_per_step"]
-                 / rel["footprint"]["us_per_step"])
-        rows.append(("  thesis measures / release kernel", f"{ratio:.2f}x", "target <= 1.10x"))
-        for key, got in (("tractor-semitrailer-5axle", sp.get("5axle_footprint_measures")),
-                         ("3d-2axle", sp.get("3d_footprint_driver"))):
-            if got is not None:
-                target = TARGETS_US[key] * rel["footprint"]["machine_factor"]
-                rows.append((f"  {key}: target here (us)", f"{target:.3f}",
-                             f"got {got['us_per_step']:.3f} "
-                             f"({got['us_per_step'] / target:.2f}x)"))
+    # the specialised kernels against the targets: in the paired rows below
     pr = fig["paired_release"]
     if "unavailable" not in pr:
         rows.append(("against the release kernel, in turn", "median / best",

@@ -112,7 +112,9 @@ def test_specialised_kernel_equals_the_general_kernel_bit_for_bit(case, monkeypa
     assert mg.keys() == ms.keys()
     for name, value in mg.items():
         assert value == ms[name] or (np.isnan(value) and np.isnan(ms[name])), name
-    # the run did something: forces vary and the vehicle moved
+    # the run did something: the axle forces (static loads 20-100 kN, DLC about 0.1 on these
+    # roads, so a spread of kN) vary by far more than a floor of 100 N that only a run
+    # frozen at its static state would not pass
     assert np.ptp(general.forces_n) > 100.0
 
 

@@ -663,9 +663,9 @@ def simulate(
         roll at the driver (streamed with a driver offset); default `DRIVER_HEIGHT_M`.
     kernel_variant : {"general", "specialised"}
         The general kernel (`kernel.integrate`, compiled once for every vehicle) or the
-        kernel specialised to this vehicle's structure (`model.specialise`: 10-20 % faster
-        per step, compiled once per structure, about 10-40 s, then loaded from the disk
-        cache). Both give the same results bit for bit.
+        kernel specialised to this vehicle's structure (`model.specialise`: 12-25 % faster
+        per step on foot-print tires, 40 % on point tires; compiled once per structure, 4-46
+        s, then loaded from the disk cache). Both give the same results bit for bit.
     **excitations : float
         Per axle k (1 the front): ``me_axle{k}_kgm`` (unbalance m e, kg m),
         ``unbalance_phase_axle{k}_deg``, ``runout_axle{k}_m`` (peak radial run-out) and

@@ -14,7 +14,8 @@ from the same records as in the general kernel: a sweep over any vehicle field r
 compiled kernel as long as the structure is the same. The floating-point operations are the
 general kernel's, in the same order (a term left out is an exact zero, which adds nothing):
 the specialised kernel gives the general kernel's results bit for bit, which
-tests/test_specialise.py checks on every preset.
+tests/test_specialise.py checks on ten structures that cover every law, group type, tire
+model and plane.
 """
 
 from __future__ import annotations
@@ -400,7 +401,9 @@ def structure_for(vehicle, tire_model: str) -> tuple:
 def integrate_of(vehicle, tire_model: str, variant: str, args: tuple):
     """The kernel for the `kernel.integrate` arguments `args` of a vehicle's run:
     `kernel.integrate` itself (``"general"``) or the one specialised to the call's structure
-    (``"specialised"``)."""
+    (``"specialised"``). The structure is `structure_of_call(args)`, built here from the
+    vehicle's cached part (`structure_for`) and the call's stream part: 16-25 us a job
+    instead of 50-100."""
     if variant == "general":
         return kernel.integrate
     return _load(structure_for(vehicle, tire_model) + (stream_structure(args),))

@@ -235,9 +235,10 @@ def job_vehicle(job: dict[str, Any]):
 #: kernel specialised to each vehicle structure (`model.specialise`), or ``"auto"``.
 KERNEL_CHOICES = ("auto", "general", "specialised")
 #: ``"auto"`` specialises a structure whose jobs of this run take at least this many RK4 steps
-#: (about 6,000 jobs of 33 simulated seconds at 1 kHz): there the 10-20 % saved per step
-#: outweighs the compilation (10-40 s, once per machine). A structure compiled here before
-#: (`specialise.is_compiled`) is specialised at any size: loading it costs nothing.
+#: (about 6,000 jobs of 33 simulated seconds at 1 kHz): there the 12-25 % saved per step
+#: (foot-print tires) outweighs the compilation (4-46 s, once per machine). A structure
+#: compiled here before (`specialise.is_compiled`) is specialised at any size: loading it
+#: costs nothing.
 SPECIALISE_MIN_STEPS = 2e8
 
 

@@ -11,7 +11,9 @@ from collections.abc import Callable
 
 import numpy as np
 
+from truckride_sweep.core.errors import SimulationError
 from truckride_sweep.model.simulate import simulate
+from truckride_sweep.model.specialise import mark_compiled
 from truckride_sweep.model.vehicle import get_preset
 from truckride_sweep.roads.profile import RoadProfile
 
@@ -63,7 +65,7 @@ def warm_kernel(notify: Callable[[str], None], *, after_s: float = NOTICE_AFTER_
 def specialised_notice(n: int) -> str:
     """The line shown while the kernels specialised to `n` vehicle structures compile."""
     return (f"compiling the kernel specialised to {n} vehicle structure(s) of this sweep, "
-            "10-40 s each, once per machine; later sweeps load it at once")
+            "5-45 s each, once per machine; later sweeps load it at once")
 
 
 def warm_specialised(cases, notify: Callable[[str], None], *,
@@ -76,9 +78,6 @@ def warm_specialised(cases, notify: Callable[[str], None], *,
     vehicle, road and `simulate` keywords (its settings with a short window). The short run
     compiles the kernel; its numerical fate does not matter here (the job reports its own).
     """
-    from truckride_sweep.core.errors import SimulationError
-    from truckride_sweep.model.specialise import mark_compiled
-
     cases = list(cases)
     if not cases:
         return
