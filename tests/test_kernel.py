@@ -6,12 +6,15 @@ Every test names the source of its expected number and its tolerance.
 from __future__ import annotations
 
 import dataclasses
+import decimal
 import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from truckride_sweep.core.errors import InputError
+from truckride_sweep.core.pointers import data_pointer, keep_alive
 from truckride_sweep.measures.metrics import job_measures
 from truckride_sweep.measures.stream import stream_layout
 from truckride_sweep.model import kernel
@@ -589,3 +592,66 @@ def test_long_rows_through_the_chunk_tables_give_the_same_results(vehicle, tire_
         assert (status, step) == (kernel.STATUS_OK, 2000)
         out.append(rec)
     assert np.array_equal(out[0], out[1])
+
+
+@njit(cache=False)
+def _polytropic_pair(x0, x, n, c):
+    """`kernel.polytropic_power` at stage 0 (x0), then at a later stage (x)."""
+    anc = np.zeros(3)
+    first = kernel.polytropic_power(x0, n, data_pointer(c), data_pointer(anc), 0)
+    later = kernel.polytropic_power(x, n, data_pointer(c), data_pointer(anc), 2)
+    keep_alive((anc, c))
+    return first, later
+
+
+def _exact_power(x: float, n: float) -> float:
+    """x**n in 50-digit decimal arithmetic (the standard library's, independent of libm)."""
+    with decimal.localcontext() as ctx:
+        ctx.prec = 50
+        return float(decimal.Decimal(x) ** decimal.Decimal(n))
+
+
+def test_polytropic_series_coefficients_are_the_binomial_ones():
+    """The element records of the five-axle vehicle's air springs carry (n choose k),
+    k = 1 .. 8 (scipy.special.binom, to 1e-14 relative: products of eight roundings; the
+    k-th enters times e**k <= 1.6e-2**k, so this is far below the series' rounding)."""
+    from scipy.special import binom
+
+    truck = get_preset("tractor-semitrailer-5axle")
+    tables = kernel_tables_of(truck)
+    el_i, el_f, ts_i, ts_f, _, _, chunk_i, chunk_v = tables.arrays()
+    _, er_f, _, _ = kernel._records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, tables.n_dof, 10)
+    air = [e for e in range(el_i.shape[0]) if el_i[e, kernel.EL_LAW] == kernel.LAW_AIR]
+    assert len(air) == 3
+    for e in air:
+        n = el_f[e, 4]
+        got = er_f[kernel.ER_WIDTH_F * e + kernel.ER_SERIES:][:kernel.POLY_TERMS]
+        want = binom(n, np.arange(1, kernel.POLY_TERMS + 1))
+        np.testing.assert_allclose(got, want, rtol=1e-14, atol=0)
+
+
+@pytest.mark.parametrize("n", [1.0, 1.13, 1.3, 1.4])
+def test_polytropic_power_is_the_power_function_to_rounding(n):
+    """The air springs' x**n of the RK4 stages after the first (a binomial series about the
+    step's start, `kernel.polytropic_power`) against 50-digit decimal arithmetic: within 2
+    ulp over the compression ratios of a run (0.6-1.7) and every relative change up to the
+    series' limit; at stage 0 and beyond the limit it is the power function itself."""
+    from scipy.special import binom
+
+    c = binom(n, np.arange(1, kernel.POLY_TERMS + 1)).astype(np.float64)
+    lim = kernel.POLY_SERIES_MAX
+    changes = np.concatenate([-np.geomspace(1e-12, lim, 40)[::-1] * 0.999, [0.0],
+                              np.geomspace(1e-12, lim, 40) * 0.999])
+    worst = 0.0
+    for x0 in (0.6, 0.93, 1.0, 1.0 + 2.0**-40, 1.21, 1.7):
+        for e in changes:
+            x = x0 * (1.0 + e)
+            first, later = _polytropic_pair(x0, x, n, c)
+            assert first == x0 ** n
+            exact = _exact_power(x, n)
+            worst = max(worst, abs(later - exact) / math.ulp(exact))
+        # Beyond the series' reach: the power function.
+        for e in (lim * 1.001, -lim * 1.001, 0.3):
+            x = x0 * (1.0 + e)
+            assert _polytropic_pair(x0, x, n, c)[1] == x ** n
+    assert worst <= 2.0, worst

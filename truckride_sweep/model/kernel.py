@@ -58,13 +58,17 @@ TS_WIDTH_I, TS_WIDTH_F = 6, 9
 K_ONE, K_CHUNK1, K_CHUNK2, K_CHUNKED = range(4)
 REC_N = 2 * CHUNK
 #: Element record ``er_i`` (int64): law, gas state (or -1), row kind, B kind, then the row's
-#: and the B vector's `REC_N` indices; ``er_f`` (float64): the `el_f` row, then their values.
+#: and the B vector's `REC_N` indices; ``er_f`` (float64): the `el_f` row, then their values,
+#: then (air springs) the `POLY_TERMS` binomial coefficients of `polytropic_power`.
 ER_LAW, ER_GAS, ER_RK, ER_BK, ER_ROW = range(5)  # the B kind next to the row's (`_pack_pair`)
 ER_DY = ER_ROW + REC_N
 ER_WIDTH_I = ER_DY + REC_N
 ER_RV = EL_WIDTH_F
 ER_BV = ER_RV + REC_N
-ER_WIDTH_F = ER_BV + REC_N
+ER_SERIES = ER_BV + REC_N
+#: Terms of the binomial series of `polytropic_power` (powers e .. e^8).
+POLY_TERMS = 8
+ER_WIDTH_F = ER_SERIES + POLY_TERMS
 #: Tire-set record ``tr_i``: row kind, B kind, excitation row, offsets of its road track in
 #: the stacked road and road tables, then the indices; ``tr_f``: the `ts_f` row, then values.
 TR_RK, TR_BK, TR_AXLE, TR_ROAD, TR_AUX, TR_ROW = range(6)  # as ER_RK, ER_BK
@@ -207,6 +211,12 @@ def _records(el_i, el_f, ts_i, ts_f, chunk_i, chunk_v, n_q, n):
         for m in range(EL_WIDTH_F):
             er_f[bf + m] = el_f[e, m]
         er_i[bi + ER_LAW] = el_i[e, EL_LAW]
+        if el_i[e, EL_LAW] == LAW_AIR:
+            # (n choose k), k = 1 .. POLY_TERMS, of the air spring's polytropic index.
+            c = 1.0
+            for k in range(POLY_TERMS):
+                c *= (el_f[e, 4] - k) / (k + 1)
+                er_f[bf + ER_SERIES + k] = c
         er_i[bi + ER_GAS] = el_i[e, EL_GAS]
         _pack_pair(chunk_i, chunk_v, el_i[e, EL_R0], el_i[e, EL_NR], el_i[e, EL_B0],
                    el_i[e, EL_NB], n_q, er_i, bi + ER_RK, bi + ER_ROW, bi + ER_DY, er_f,
@@ -264,10 +274,45 @@ def _record_scatter(di, bv, kind, ci, cv, f, dy, n_q):
                 dy[di[m]] += bv[m] * f
 
 
+#: Largest relative change of an air spring's compression ratio from the step's start for
+#: which `polytropic_power` uses its series (beyond it, the power function itself).
+POLY_SERIES_MAX = 1.0 / 64.0
+
+
+@njit(nogil=True, cache=True, inline="always")
+def polytropic_power(x, n, c, anc, stage):
+    """x**n of an air spring's polytropic law (docs/model.md section 10.3), x = mu V0 / V.
+
+    At RK4 stage 0 it is the power function itself, and ``anc`` (a `data_pointer` to three
+    slots of this spring) keeps x, x**n and 1/x. At stages 1-3 the state is at most one step
+    from there, so x = x0 (1 + e) with e small, and x**n = x0**n (1 + e)**n is taken from
+    the binomial series to e**8 (``c``: its coefficients, `ER_SERIES`): for
+    |e| < `POLY_SERIES_MAX` and 1 <= n <= 1.4 (the range the vehicle file accepts) its
+    remainder is below 1e-19 relative, so the value is the power function's to rounding
+    (tests/test_kernel.py), at a fraction of its cost: the power function was a sixth of
+    the five-axle vehicle's step (three springs, four stages).
+    """
+    if stage == 0:
+        xn = x ** n
+        anc[0] = x
+        anc[1] = xn
+        anc[2] = 1.0 / x
+        return xn
+    # x - x0 is exact (Sterbenz) for x within a factor 2 of x0, so e carries one rounding.
+    e = (x - anc[0]) * anc[2]
+    if abs(e) >= POLY_SERIES_MAX:
+        return x ** n
+    e2 = e * e
+    e4 = e2 * e2
+    s = (e * ((c[0] + c[1] * e) + (c[2] + c[3] * e) * e2)
+         + e4 * e * ((c[4] + c[5] * e) + (c[6] + c[7] * e) * e2))
+    return anc[1] + anc[1] * s
+
+
 @njit(nogil=True, cache=True, inline="always")
 def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, cv,
          road, n, dx, aux, speed_ms, x_last, u_ax, dr_ax, tire_model, force, sin_a, defl,
-         centre):
+         centre, stage):
     """Time derivative of the state (docs/model.md section 10.5): dy = [q', q'', mu'].
 
     Every array is a `data_pointer`; ``ei``, ``ef`` are the element records and ``ti``, ``tf``
@@ -279,7 +324,11 @@ def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, 
     the two sides, `excitations.pack_wheel_excitations`); the set reads its road track (row
     ``ts_i[s, TS_TRACK]`` of the stacked road, n samples each). The tire forces, contact
     half-angle sines, element compressions and wheel-centre heights are left in ``force``,
-    ``sin_a``, ``defl`` and ``centre``.
+    ``sin_a``, ``defl`` and ``centre``; ``pres`` holds four slots per element (the air
+    spring's pressure, then `polytropic_power`'s), ``stage`` is the RK4 stage (0-3).
+
+    It takes 30 arguments, the most a call can pass one by one: beyond, Python passes them as
+    a tuple, and numba cannot inline such a call.
     """
     for i in range(n_q):
         dy[i] = y[n_q + i]
@@ -305,15 +354,17 @@ def _rhs(y, dy, n_q, n_y, n_el, ei, ef, n_pipe, pi, pf, pres, n_ts, ti, tf, ci, 
             v0 = ef[p + 3]
             g = ei[b + ER_GAS]
             mu = 1.0 if g < 0 else y[g]
-            pr = ef[p + 5] * (mu * v0 / (v0 - area * d)) ** ef[p + 4]
-            pres[e] = pr
+            pr = ef[p + 5] * polytropic_power(mu * v0 / (v0 - area * d), ef[p + 4],
+                                              pointer_offset(ef, p + ER_SERIES),
+                                              pointer_offset(pres, 4 * e + 1), stage)
+            pres[4 * e] = pr
             f += area * (pr - ef[p + 6]) - ef[p + 7]
         _record_scatter(pointer_offset(ei, b + ER_DY), pointer_offset(ef, p + ER_BV),
                         ei[b + ER_BK], ci, cv, f, dy, n_q)
     for j in range(n_pipe):
         ea = pi[2 * j]
         eb = pi[2 * j + 1]
-        dp = pres[ea] - pres[eb]
+        dp = pres[4 * ea] - pres[4 * eb]
         dy[ei[ER_WIDTH_I * ea + ER_GAS]] -= pf[2 * j] * dp
         dy[ei[ER_WIDTH_I * eb + ER_GAS]] += pf[2 * j + 1] * dp
     for s in range(n_ts):
@@ -449,7 +500,8 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     centre = np.empty(max(n_ts, 1))
     sin_a = np.empty(max(n_ts, 1))
     defl = np.zeros(max(n_el, 1))
-    pres = np.zeros(max(n_el, 1))
+    # Per element: the air spring's pressure, then `polytropic_power`'s three slots.
+    pres = np.zeros(4 * max(n_el, 1))
     cw = np.ones(n_ax)
     sw = np.zeros(n_ax)
     cwm = np.ones(n_ax)
@@ -544,7 +596,8 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 axle_excitations(cwmp, swmp, axp, n_ax, ump, drmp)
             to_resync -= 1
         _rhs(src, dyp, n_q, n_y, n_el, erip, erfp, n_pipe, pip, pfp, prp, n_ts, trip, trfp,
-             cip, cvp, zp, n, dx, ap, speed_ms, x_s, u_s, dr_s, tire_model, fp, sp, dfp, zcp)
+             cip, cvp, zp, n, dx, ap, speed_ms, x_s, u_s, dr_s, tire_model, fp, sp, dfp, zcp,
+             stage)
         if stage == 1:
             for i in range(n_y):
                 ysum[i] += 2.0 * dy[i]

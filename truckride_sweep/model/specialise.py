@@ -192,7 +192,9 @@ def rhs_source(structure: tuple) -> str:
         elif law == k.LAW_AIR:
             mu = "1.0" if gas < 0 else f"y[{gas}]"
             body += [f"area = ef[{p + 2}]", f"vol = ef[{p + 3}]", f"mu = {mu}",
-                     f"pr{e} = ef[{p + 5}] * (mu * vol / (vol - area * d)) ** ef[{p + 4}]",
+                     f"pr{e} = ef[{p + 5}] * polytropic_power(mu * vol / (vol - area * d), "
+                     f"ef[{p + 4}], pointer_offset(ef, {p + k.ER_SERIES}), "
+                     f"pointer_offset(pres, {4 * e + 1}), stage)",
                      f"f += area * (pr{e} - ef[{p + 6}]) - ef[{p + 7}]"]
         body += _scatter_source(bvec, "ef", p + k.ER_BV, "f", n_q)
     for j, (ea, eb) in enumerate(pipes):
@@ -311,7 +313,7 @@ def module_source(structure: tuple) -> str:
         "from truckride_sweep.model.contact import footprint_force, footprint_force_call, "
         "point_force",
         "from truckride_sweep.core.pointers import pointer_offset",
-        f"from truckride_sweep.model.kernel import {', '.join(names)}",
+        f"from truckride_sweep.model.kernel import {', '.join(names + ['polytropic_power'])}",
         "",
         f"LAY = {structure[8][0]!r}",
         "",

@@ -63,7 +63,7 @@ SUSPENSION_KEYS: dict[str, dict[str, tuple[str, Any]]] = {
              "friction_n": ("nonneg", 0.0), "friction_velocity_mps": ("positive", 0.01),
              **_SUSPENSION_COMMON},
     "air": {"area_m2": ("positive", _REQUIRED), "volume_m3": ("positive", _REQUIRED),
-            "polytropic_index": ("positive", 1.3), "c_nspm": ("nonneg", _REQUIRED),
+            "polytropic_index": ("polytropic", 1.3), "c_nspm": ("nonneg", _REQUIRED),
             **_SUSPENSION_COMMON},
 }
 #: Group types and their keys (besides ``name``, ``axles`` and ``type``).
@@ -648,6 +648,14 @@ def _check_value(value: Any, where: str, kind: str) -> Any:
                 isinstance(value, float) and not value.is_integer()):
             raise InputError(f"{where} = {value!r} must be 1 (single tires) or 2 (duals).")
         return int(value)
+    if kind == "polytropic":
+        n = check_number(value, where, "finite")
+        if not 1.0 <= n <= 1.4:
+            # Also the range in which the kernel's series for the polytropic law is exact to
+            # rounding (`kernel.polytropic_power`).
+            raise InputError(f"{where} = {value!r} must lie between 1.0 (isothermal) and 1.4 "
+                             "(adiabatic air).")
+        return n
     if kind == "pivot":
         if value not in ("spring", "body"):
             raise InputError(f"{where} = {value!r} must be 'spring' or 'body'.")
