@@ -284,6 +284,10 @@ def test_estimate_scales_with_the_tire_sets_of_the_vehicle():
          "vehicle.k_tire_f_npm = [1e3]", "k_tire_f"),
         ("name = 'x'\n[simulation]\nduration_s = 100.0\n[grid]\nspeed_kmh = 100\n"
          "road = 'rough'", "too short"),
+        ("name = 'x'\n[vehicle]\npreset = 'tractor-semitrailer-5axle'\n[grid]\n"
+         "speed_kmh = 80\nroad = 'smooth'\n"
+         "'vehicle.axle3.suspension.polytropic_index' = [1.3, 1.6]",
+         "polytropic_index = 1.6 must lie between 1.0"),
         ("name = 'x'\n[grid\nspeed_kmh = 80", "not valid TOML"),
         ("name = 'x y'\n[grid]\nspeed_kmh = 80\nroad = 'smooth'", "name = 'x y'"),
         ("name = 'x'\ninclude = ['missing.toml']", "missing.toml"),
