@@ -234,7 +234,9 @@ def main(argv: list[str] | None = None) -> dict:
     from truckride_sweep import __version__
 
     duration = 30.0
-    n1, n2 = (16, 32) if ns.quick else (200, 400)
+    # Sweeps of 600 and 1,200 jobs (the users' sweeps have thousands): a run's fixed cost
+    # (lock, parts scan, plan, consolidation, about 0.08 s) weighs as in use, under 1 %.
+    n1, n2 = (16, 32) if ns.quick else (600, 1200)
     fig: dict = {"benchmark": "sweep", "version": __version__, "host": platform.node(),
                  "cores": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
                  "quick": ns.quick, "job": f"{duration:g}+3 s at 80 km/h on medium, dt 1 ms"}

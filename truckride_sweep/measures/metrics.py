@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+from functools import lru_cache
 
 import numpy as np
 
@@ -207,6 +208,14 @@ def describe_measure(name: str) -> str:
     return ""
 
 
+@lru_cache(maxsize=64)
+def _axle_channels(names: tuple[str, ...]) -> tuple[str, ...]:
+    """The force channels of single axles ``axle{k}``, then (3-D) of wheels
+    ``axle{k}_left`` / ``_right``, in layout order."""
+    return (tuple(f for f in names if re.fullmatch(r"axle[0-9]+", f))
+            + tuple(f for f in names if re.fullmatch(r"axle[0-9]+_(left|right)", f)))
+
+
 def vehicle_measures_of_stream(layout: stream.StreamLayout, acc: np.ndarray, *,
                                groups: tuple[tuple[str, tuple[int, ...]], ...] = (),
                                two_axle: bool = False) -> dict[str, float | str]:
@@ -220,9 +229,7 @@ def vehicle_measures_of_stream(layout: stream.StreamLayout, acc: np.ndarray, *,
     DLC of the summed force) and, with a seat, `SEAT_MEASURES`.
     """
     forces, signals = stream.statistics(layout, acc)
-    # Per axle ``axle{k}``, then (3-D) per wheel ``axle{k}_left`` / ``_right``.
-    axles = [f for f in layout.forces if re.fullmatch(r"axle[0-9]+", f)]
-    axles += [f for f in layout.forces if re.fullmatch(r"axle[0-9]+_(left|right)", f)]
+    axles = _axle_channels(layout.forces)
     out: dict[str, float | str] = {}
     if two_axle:
         alias = {"f": forces[axles[0]], "r": forces[axles[1]]}

@@ -747,7 +747,7 @@ def simulate(
         for alias in EXCITATIONS:
             shown_exc[alias] = float(exc[canonical_name(alias, 2, True)])
     params: dict[str, Any] = {
-        **vehicle.parameter_columns(),
+        **_parameter_columns(vehicle),
         "name": vehicle.name,
         **shown_exc,
         "speed_kmh": float(speed_kmh),
@@ -817,21 +817,42 @@ def kernel_call(vehicle: Vehicle, road_z: np.ndarray, spacing_m: float, aux: np.
     """Build the arguments of `kernel.integrate` for a checked run (no validation): the
     vehicle's tables, its physical bounds, a fresh stream accumulator (`stream_setup`; with
     ``stream=False`` a layout without channels, the bare kernel), starting at rest."""
+    model, tables, layout, mix, refs, lim_force, lim_defl, y0 = _call_parts(
+        vehicle, 1.0 / span.dt_s, driver_offset_m, below_minimum_rate, driver_height_m, stream)
+    acc = layout.new_accumulator(refs)
+    args = (road_z, spacing_m, aux, tables.n_dof, *tables.arrays(), ax_f, span.speed_ms,
+            span.x0_m, span.dt_s, span.n_steps, record_every, kernel.TIRE_MODELS[tire_model],
+            y0, lim_force, lim_defl, tables.groups, acc, layout.lay, layout.coef, mix,
+            first_window_sample(span.run_in_s, span.dt_s))
+    return KernelCall(args=args, model=model, layout=layout, acc=acc)
+
+
+@lru_cache(maxsize=64)
+def _parameter_columns(vehicle: Vehicle) -> dict[str, float]:
+    """`Vehicle.parameter_columns`, once per vehicle in a process (callers copy it)."""
+    return vehicle.parameter_columns()
+
+
+@lru_cache(maxsize=64)
+def _call_parts(vehicle: Vehicle, sample_rate_hz: float, driver_offset_m: float | None,
+                below_minimum_rate: bool, driver_height_m: float | None, stream: bool):
+    """What a vehicle's kernel calls share whatever the excitations, speed and road: model,
+    tables, stream layout, signal mix, force references, physical bounds and the rest state,
+    built once per vehicle and rate in a process (a sweep's jobs share a few). The kernel
+    only reads these arrays; they stay writable because a read-only array is another numba
+    type, which would compile the kernel again."""
     model = model_of(vehicle)
     tables = kernel_tables_of(vehicle)
     if stream:
-        layout, mix = stream_setup(model, 1.0 / span.dt_s, driver_offset_m, below_minimum_rate,
+        layout, mix = stream_setup(model, sample_rate_hz, driver_offset_m, below_minimum_rate,
                                    driver_height_m=driver_height_m)
-        acc = layout.new_accumulator(stream_references_n(model))
+        refs = tuple(stream_references_n(model))
     else:
-        layout, mix = stream_layout((), (), 1.0 / span.dt_s), np.zeros(0)
-        acc = layout.new_accumulator()
+        layout, mix = stream_layout((), (), sample_rate_hz), np.zeros(0)
+        refs = None
     lim_force, lim_defl = physical_limits(model)
-    args = (road_z, spacing_m, aux, tables.n_dof, *tables.arrays(), ax_f, span.speed_ms,
-            span.x0_m, span.dt_s, span.n_steps, record_every, kernel.TIRE_MODELS[tire_model],
-            tables.initial_state(), lim_force, lim_defl, tables.groups, acc, layout.lay,
-            layout.coef, mix, first_window_sample(span.run_in_s, span.dt_s))
-    return KernelCall(args=args, model=model, layout=layout, acc=acc)
+    y0 = tables.initial_state()
+    return model, tables, layout, mix, refs, lim_force, lim_defl, y0
 
 
 #: Height of the driver above the ground (m) for the lateral acceleration from roll, when a run

@@ -235,6 +235,22 @@ def stream_structure(args: tuple) -> tuple:
     force groups (`kernel.integrate`'s ``lay``, ``mix``, ``groups``)."""
     lay, mix, groups = args[24], args[26], args[22]
     n_q = int(args[3])
+    # A sweep's jobs of one vehicle share their layout: the pattern is found once.
+    key = (n_q, lay.tobytes(), mix.tobytes(), groups.tobytes())
+    hit = _STREAM_STRUCTURES.get(key)
+    if hit is None:
+        if len(_STREAM_STRUCTURES) >= 256:
+            _STREAM_STRUCTURES.clear()
+        hit = _STREAM_STRUCTURES[key] = _stream_pattern(n_q, lay, mix, groups)
+    return hit
+
+
+#: `stream_structure` by its arrays' contents (a few per process).
+_STREAM_STRUCTURES: dict[tuple, tuple] = {}
+
+
+def _stream_pattern(n_q: int, lay: np.ndarray, mix: np.ndarray, groups: np.ndarray) -> tuple:
+    """`stream_structure` of the arrays themselves."""
     n_signal = int(lay[kernel.LAY_N_SIGNAL])
     rows = np.asarray(mix).reshape(n_signal, n_q) if n_signal else np.zeros((0, n_q))
     pattern = tuple(tuple(int(j) for j in np.flatnonzero(r)) for r in rows)
