@@ -310,10 +310,11 @@ def statistics(layout: StreamLayout, acc: np.ndarray) -> tuple[dict[str, ForceSt
     x^2 / n), weighted rms the same of y, VDV = (sum y^4 / fs)^(1/4) (rectangle rule). An
     unweighted signal has NaN weighted statistics.
     """
-    n = float(acc[ACC_COUNT])
+    acc = acc.tolist()  # Python floats: element access without numpy scalars
+    n = acc[ACC_COUNT]
 
     def total(b: int, q: int, t: int) -> float:
-        return (float(acc[b + t]) - float(acc[b + t + 1])) + float(acc[b + q])
+        return (acc[b + t] - acc[b + t + 1]) + acc[b + q]
 
     fb = int(layout.lay[LAY_FORCE_BASE])
     sb = int(layout.lay[LAY_SIGNAL_BASE])
@@ -324,16 +325,16 @@ def statistics(layout: StreamLayout, acc: np.ndarray) -> tuple[dict[str, ForceSt
         if n <= 0.0:
             forces[name] = ForceStats(*([nan] * 9))
             continue
-        ref = float(acc[b + F_REF])
+        ref = acc[b + F_REF]
         m1 = total(b, F_Q1, F_S1) / n
         mean = ref * (1.0 + m1)
         var = ref * ref * max(total(b, F_Q2, F_S2) / n - m1 * m1, 0.0)
         rsf = total(b, F_Q4, F_S4) / n / (1.0 + m1) ** 4 if mean > 0.0 else nan
         forces[name] = ForceStats(
-            mean_n=mean, std_n=math.sqrt(var), max_n=float(acc[b + F_MAX]),
-            min_n=float(acc[b + F_MIN]), stress_factor=rsf,
-            hop_fraction=float(acc[b + F_HOP]) / n, patch_mean_m=total(b, F_QP, F_SP) / n,
-            patch_min_m=float(acc[b + F_PMIN]), patch_max_m=float(acc[b + F_PMAX]),
+            mean_n=mean, std_n=math.sqrt(var), max_n=acc[b + F_MAX],
+            min_n=acc[b + F_MIN], stress_factor=rsf,
+            hop_fraction=acc[b + F_HOP] / n, patch_mean_m=total(b, F_QP, F_SP) / n,
+            patch_min_m=acc[b + F_PMIN], patch_max_m=acc[b + F_PMAX],
         )
     signals = {}
     for i, (name, weighting) in enumerate(layout.signals):

@@ -75,6 +75,7 @@ def is_excitation(name: str) -> bool:
     return parse_name(name) is not None or parse_wheel_name(name) is not None
 
 
+@lru_cache(maxsize=4096)
 def excitation_kind(name: str) -> str:
     """Kind of number of an excitation name ("nonneg" or "finite")."""
     parsed = parse_name(name)
@@ -99,6 +100,7 @@ def is_phase(name: str) -> bool:
                                                 "couple_phase")
 
 
+@lru_cache(maxsize=4096)
 def canonical_name(name: str, n_axles: int, two_axle: bool, vehicle_name: str = "") -> str:
     """The per-axle name of an excitation given per axle or by a two-axle alias.
 
