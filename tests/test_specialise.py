@@ -118,6 +118,31 @@ def test_specialised_kernel_equals_the_general_kernel_bit_for_bit(case, monkeypa
     assert np.ptp(general.forces_n) > 100.0
 
 
+@pytest.mark.parametrize("case", list(CASES))
+def test_integrate_of_loads_the_structure_of_the_call(case, monkeypatch):
+    """The structure `integrate_of` loads (the vehicle's cached part, `structure_for`, plus
+    the call's stream part, cached by the stream arrays' contents) is the one
+    `structure_of_call` reads from the call's own arrays, for every case with a driver offset,
+    without one (another stream layout) and with another (another mix): the cache must not
+    answer for another stream. The kernel run is the general one: nothing is compiled."""
+    seen = []
+
+    def fake_load(structure):
+        def run(*args):
+            seen.append(structure == specialise.structure_of_call(args))
+            return kernel.integrate(*args)
+        return run
+
+    monkeypatch.setattr(specialise, "_load", fake_load)
+    source, plane, tire, road = CASES[case]
+    v = _vehicle(source, plane)
+    exc = WHEEL_EXC if plane == "3d" else PITCH_EXC
+    for offset in (2.5, None, 1.0):
+        simulate(v, road, speed_kmh=80.0, duration_s=0.1, run_in_s=0.1, tire_model=tire,
+                 driver_offset_m=offset, kernel_variant="specialised", record=False, **exc)
+    assert seen == [True, True, True]
+
+
 @pytest.mark.slow
 def test_long_rows_through_the_chunk_tables_in_a_specialised_kernel():
     """Rows spread over more than two chunks (read through the chunk tables in both kernels,
