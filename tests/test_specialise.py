@@ -89,7 +89,7 @@ def _run(case: str, variant: str):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
-def test_specialised_kernel_equals_the_general_kernel_bit_for_bit(case, monkeypatch):
+def test_specialised_kernel_equals_the_general_kernel_bit_for_bit(case, monkeypatch, request):
     """Every recorded channel and every measure of a 2 s run (2,000 RK4 steps with unbalance
     and run-out on every axle) is the general kernel's exactly.
 
@@ -99,6 +99,8 @@ def test_specialised_kernel_equals_the_general_kernel_bit_for_bit(case, monkeypa
     if case in ("3d-footprint", "semitrailer-footprint"):
         monkeypatch.setattr(specialise, "INLINE_MAX_SETS", 2)
         specialise.structure_for.cache_clear()
+        # no structure of this limit outlives the test (the cache would keep it)
+        request.addfinalizer(specialise.structure_for.cache_clear)
         assert not specialise.structure_for(_vehicle(*CASES[case][:2]), "footprint")[-1]
     general = _run(case, "general")
     special = _run(case, "specialised")
@@ -134,6 +136,7 @@ def test_integrate_of_loads_the_structure_of_the_call(case, monkeypatch):
         return run
 
     monkeypatch.setattr(specialise, "_load", fake_load)
+    specialise.structure_for.cache_clear()
     source, plane, tire, road = CASES[case]
     v = _vehicle(source, plane)
     exc = WHEEL_EXC if plane == "3d" else PITCH_EXC
