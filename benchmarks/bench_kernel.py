@@ -219,31 +219,30 @@ def specialised_cost(args, span, repeats: int) -> dict[str, float]:
             "ratio_vs_general_median": float(np.median(ratios))}
 
 
-def paired_release(road, duration_s: float, rounds: int, calls: dict) -> dict:
+def paired_release(rel: ReleaseKernel, rounds: int, calls: dict) -> dict:
     """Today's kernels against the release kernel, timed in turn: each round runs the release
     kernel once (foot-print, its own process, `release_baseline.ReleaseKernel`), then each of
     `calls` (name -> (kernel, args, n_steps)) once; per call, the median over rounds of its
     cost per step over the release kernel's of the same round, with the issue's target as
     the same ratio (`TARGETS_US` over the release kernel's cost on the reference machine)."""
-    with ReleaseKernel(road, CASE, duration_s) as rel:
-        if rel.unavailable:
-            return {"unavailable": rel.unavailable}
-        fresh = {name: args[ACC_ARG].copy() for name, (_, args, _) in calls.items()}
-        for fn, args, _ in calls.values():
+    if rel.unavailable:
+        return {"unavailable": rel.unavailable}
+    fresh = {name: args[ACC_ARG].copy() for name, (_, args, _) in calls.items()}
+    for fn, args, _ in calls.values():
+        fn(*args)
+    ratios: dict[str, list[float]] = {name: [] for name in calls}
+    best = dict.fromkeys(calls, float("inf"))
+    rel_us = []
+    for _ in range(rounds):
+        r = rel.time("footprint") / rel.n_steps
+        rel_us.append(r * 1e6)
+        for name, (fn, args, n_steps) in calls.items():
+            args[ACC_ARG][:] = fresh[name]
+            t0 = time.thread_time()
             fn(*args)
-        ratios: dict[str, list[float]] = {name: [] for name in calls}
-        best = dict.fromkeys(calls, float("inf"))
-        rel_us = []
-        for _ in range(rounds):
-            r = rel.time("footprint") / rel.n_steps
-            rel_us.append(r * 1e6)
-            for name, (fn, args, n_steps) in calls.items():
-                args[ACC_ARG][:] = fresh[name]
-                t0 = time.thread_time()
-                fn(*args)
-                us = (time.thread_time() - t0) / n_steps
-                ratios[name].append(us / r)
-                best[name] = min(best[name], us * 1e6)
+            us = (time.thread_time() - t0) / n_steps
+            ratios[name].append(us / r)
+            best[name] = min(best[name], us * 1e6)
     # A guest's CPU clock also counts the time the host takes the core away, so on a shared
     # machine single runs carry spikes of tens of per cent: the median of the paired ratios
     # and the ratio of the best runs of the same span are both given.
@@ -325,6 +324,48 @@ def write_figures(fig: dict, out_dir: Path, kind: str) -> Path:
     return path
 
 
+def against_release(fig: dict, road, duration: float, repeats_kernel: int,
+                    quick: bool) -> None:
+    """The release kernel's cost and factor, the specialised kernels, and today's kernels
+    timed in turn with the release kernel, into `fig`: one release process for all of it (it
+    starts and compiles in about 10 s), whose context pins this process to one core
+    (`release_baseline.ReleaseKernel`)."""
+    with ReleaseKernel(road, CASE, duration) as rel:
+        fig["release"] = release_cost(rel, repeats_kernel)
+        # The specialised kernels compile in a fresh folder: their first call is their compile.
+        kernel_dir = tempfile.mkdtemp(prefix="bench-kernels-")
+        os.environ["TRUCKRIDE_KERNEL_CACHE"] = kernel_dir
+        special = {
+            "thesis_footprint_bare": kernel_args(road, "footprint", duration, "bare"),
+            "thesis_footprint_measures": kernel_args(road, "footprint", duration, "measures"),
+            "thesis_point_bare": kernel_args(road, "point", duration, "bare"),
+            "thesis_point_measures": kernel_args(road, "point", duration, "measures"),
+        }
+        if not quick:  # four or five sets with the search inlined: 40 s compiles, not for CI
+            special["5axle_footprint_measures"] = kernel_args(road, "footprint", duration,
+                                                              "measures", vehicle=VEHICLES[1])
+            special["3d_footprint_driver"] = roll_args("3d", "footprint", duration, "thesis-truck")
+        fig["specialised"] = {name: specialised_cost(a, sp, repeats_kernel)
+                              for name, (a, sp) in special.items()}
+        from truckride_sweep.model import kernel as general_kernel
+        from truckride_sweep.model import specialise
+
+        paired = {}
+        general_only = {"5axle_footprint_measures": kernel_args(road, "footprint", duration,
+                                                                "measures", vehicle=VEHICLES[1]),
+                        "3d_footprint_driver": roll_args("3d", "footprint", duration,
+                                                         "thesis-truck")}
+        for label, key in (("thesis", "thesis_footprint_measures"),
+                           ("5axle", "5axle_footprint_measures"),
+                           ("3d", "3d_footprint_driver")):
+            a, sp = special[key] if key in special else general_only[key]
+            paired[f"{label} general"] = (general_kernel.integrate, a, sp.n_steps)
+            if key in special:
+                fast = specialise.specialised_integrate(specialise.structure_of_call(a))
+                paired[f"{label} specialised"] = (fast, a, sp.n_steps)
+        fig["paired_release"] = paired_release(rel, repeats_kernel, paired)
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="short version for CI")
@@ -355,39 +396,7 @@ def main(argv: list[str] | None = None) -> dict:
     fig["footprint_5axle"] = kernel_cost(road, "footprint", duration, repeats_kernel,
                                          vehicle=VEHICLES[1])
     fig["footprint_3d"] = roll_cost(duration, repeats_kernel)
-    fig["release"] = release_cost(road, CASE, duration, repeats_kernel)
-    # The specialised kernels compile in a fresh folder: their first call is their compile.
-    kernel_dir = tempfile.mkdtemp(prefix="bench-kernels-")
-    os.environ["TRUCKRIDE_KERNEL_CACHE"] = kernel_dir
-    special = {
-        "thesis_footprint_bare": kernel_args(road, "footprint", duration, "bare"),
-        "thesis_footprint_measures": kernel_args(road, "footprint", duration, "measures"),
-        "thesis_point_bare": kernel_args(road, "point", duration, "bare"),
-        "thesis_point_measures": kernel_args(road, "point", duration, "measures"),
-    }
-    if not ns.quick:  # four or five sets with the search inlined: 40 s compiles, not for CI
-        special["5axle_footprint_measures"] = kernel_args(road, "footprint", duration,
-                                                          "measures", vehicle=VEHICLES[1])
-        special["3d_footprint_driver"] = roll_args("3d", "footprint", duration, "thesis-truck")
-    fig["specialised"] = {name: specialised_cost(a, sp, repeats_kernel)
-                          for name, (a, sp) in special.items()}
-    from truckride_sweep.model import kernel as general_kernel
-    from truckride_sweep.model import specialise
-
-    paired = {}
-    general_only = {"5axle_footprint_measures": kernel_args(road, "footprint", duration,
-                                                            "measures", vehicle=VEHICLES[1]),
-                    "3d_footprint_driver": roll_args("3d", "footprint", duration,
-                                                     "thesis-truck")}
-    for label, key in (("thesis", "thesis_footprint_measures"),
-                       ("5axle", "5axle_footprint_measures"),
-                       ("3d", "3d_footprint_driver")):
-        a, sp = special[key] if key in special else general_only[key]
-        paired[f"{label} general"] = (general_kernel.integrate, a, sp.n_steps)
-        if key in special:
-            fast = specialise.specialised_integrate(specialise.structure_of_call(a))
-            paired[f"{label} specialised"] = (fast, a, sp.n_steps)
-    fig["paired_release"] = paired_release(road, duration, repeats_kernel, paired)
+    against_release(fig, road, duration, repeats_kernel, ns.quick)
     fig["job"] = simulate_cost(road, duration, repeats)
     fig["scipy_rk45"] = scipy_baseline(road, 0.25 if ns.quick else 1.0)
     fp_m = fig["footprint"]["measures"]

@@ -151,17 +151,13 @@ class ReleaseKernel:
         self._tmp.cleanup()
 
 
-def release_cost(road, case: dict, duration_s: float, repeats: int) -> dict:
+def release_cost(rel: ReleaseKernel, repeats: int) -> dict:
     """The release kernel's cost per RK4 step on this machine, and the machine factor.
 
     Parameters
     ----------
-    road : RoadProfile
-        The benchmark's road (its elevations are handed to the release code as they are).
-    case : dict
-        Speed, step and two-axle excitations (``bench_kernel.CASE``).
-    duration_s : float
-        Metric duration of the job (3 s of run-in are added, as in the benchmark).
+    rel : ReleaseKernel
+        The release kernel, started (inside its ``with`` block) on the benchmark's case.
     repeats : int
         Timed runs of each tire model; the best is kept.
 
@@ -171,15 +167,11 @@ def release_cost(road, case: dict, duration_s: float, repeats: int) -> dict:
         ``us_per_step`` and ``machine_factor`` per tire model (this machine's cost over the
         reference machine's), or ``unavailable`` with the reason.
     """
-    with ReleaseKernel(road, case, duration_s) as rel:
-        if rel.unavailable:
-            return {"unavailable": rel.unavailable}
-        got = {"n_steps": rel.n_steps}
-        for name in REFERENCE_US_PER_STEP:
-            best = min(rel.time(name) for _ in range(repeats))
-            got[name] = best / rel.n_steps * 1e6
-    out: dict = {"commit": RELEASE_COMMIT, "n_steps": got["n_steps"]}
+    if rel.unavailable:
+        return {"unavailable": rel.unavailable}
+    out: dict = {"commit": RELEASE_COMMIT, "n_steps": rel.n_steps}
     for name, ref in REFERENCE_US_PER_STEP.items():
-        out[name] = {"us_per_step": got[name], "reference_us_per_step": ref,
-                     "machine_factor": got[name] / ref}
+        us = min(rel.time(name) for _ in range(repeats)) / rel.n_steps * 1e6
+        out[name] = {"us_per_step": us, "reference_us_per_step": ref,
+                     "machine_factor": us / ref}
     return out
