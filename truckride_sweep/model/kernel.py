@@ -288,7 +288,7 @@ def polytropic_power(x, n, c, anc, stage):
     from there, so x = x0 (1 + e) with e small, and x**n = x0**n (1 + e)**n is taken from
     the binomial series to e**8 (``c``: its coefficients, `ER_SERIES`): for
     |e| < `POLY_SERIES_MAX` and 1 <= n <= 1.4 (the range the vehicle file accepts) its
-    remainder is below 1e-19 relative, so the value is the power function's to rounding
+    remainder is below 1.4e-19 relative, so the value is the power function's to rounding
     (tests/test_kernel.py), at a fraction of its cost: the power function was a sixth of
     the five-axle vehicle's step (three springs, four stages).
     """
