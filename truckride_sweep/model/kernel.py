@@ -553,6 +553,27 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     sl = data_pointer(lay)
     sc = data_pointer(coef)
     sm = data_pointer(mix)
+    # The nonzero entries of each signal's mix row (most have one or two), in column order:
+    # the sums skip exact zeros, as the specialised kernels' do, so both give the same sums.
+    n_mix = 0
+    for m in range(n_signal * n_q):
+        if sm[m] != 0.0:
+            n_mix += 1
+    mix_j = np.empty(max(n_mix, 1), dtype=np.int64)
+    mix_v = np.empty(max(n_mix, 1))
+    mix_s = np.zeros(n_signal + 1, dtype=np.int64)
+    n_mix = 0
+    for i in range(n_signal):
+        mix_s[i] = n_mix
+        for j in range(n_q):
+            if sm[n_q * i + j] != 0.0:
+                mix_j[n_mix] = j
+                mix_v[n_mix] = sm[n_q * i + j]
+                n_mix += 1
+    mix_s[n_signal] = n_mix
+    mjp = data_pointer(mix_j)
+    mvp = data_pointer(mix_v)
+    msp = data_pointer(mix_s)
     lfp = data_pointer(lim_force)
     ldp = data_pointer(lim_defl)
     gp = data_pointer(groups)
@@ -677,8 +698,8 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
             to_record -= 1
         for i in range(n_signal):
             x = 0.0
-            for j in range(n_q):
-                x += sm[n_q * i + j] * dy[n_q + j]
+            for m in range(msp[i], msp[i + 1]):
+                x += mvp[m] * dy[n_q + mjp[m]]
             wy = stream_signal(sa, sl, sc, i, x, in_window)
             if recording:
                 rec[w0 + i, i_rec] = wy
@@ -724,5 +745,5 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     # The scratch arrays are used only through their pointers in the loop; without this numba
     # would free them right after taking the pointers (`keep_alive`).
     keep_alive((y, yt, dy, ysum, force, centre, sin_a, defl, pres, cw, sw, cwm, swm, ch, sh,
-                u0, dr0, um, drm, er_i, er_f, tr_i, tr_f))
+                u0, dr0, um, drm, er_i, er_f, tr_i, tr_f, mix_j, mix_v, mix_s))
     return rec, status, step, index, value
