@@ -38,7 +38,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from bench_roll import ACC_ARG, best_us_per_step  # noqa: E402  (index of the accumulator)
+from bench_roll import ACC_ARG, best_us_per_step, cpu_s  # noqa: E402
 from bench_roll import kernel_args as roll_args  # noqa: E402
 from release_baseline import REFERENCE_US_PER_STEP, ReleaseKernel, release_cost  # noqa: E402
 
@@ -139,13 +139,7 @@ def kernel_cost(road, tire_model: str, duration_s: float, repeats: int,
         kernel.integrate(*args)
 
     def timed(name: str) -> float:
-        args = calls[name]
-        args[ACC_ARG][:] = fresh[name]  # a fresh accumulator
-        # CPU time of this thread (the kernel runs in it, single-threaded): on a shared
-        # machine, time spent descheduled does not count.
-        t0 = time.thread_time()
-        kernel.integrate(*args)
-        return time.thread_time() - t0
+        return cpu_s(kernel.integrate, calls[name], fresh[name])
 
     best = {name: float("inf") for name in STREAMS}
     ratios: dict[str, list[float]] = {name: [] for name in STREAMS[1:]}
@@ -202,10 +196,7 @@ def specialised_cost(args, span, repeats: int) -> dict[str, float]:
     kernel.integrate(*args)
 
     def timed(fn) -> float:
-        args[ACC_ARG][:] = fresh
-        t = time.thread_time()
-        fn(*args)
-        return time.thread_time() - t
+        return cpu_s(fn, args, fresh)
 
     best_g = best_s = float("inf")
     ratios = []
@@ -237,10 +228,7 @@ def paired_release(rel: ReleaseKernel, rounds: int, calls: dict) -> dict:
         r = rel.time("footprint") / rel.n_steps
         rel_us.append(r * 1e6)
         for name, (fn, args, n_steps) in calls.items():
-            args[ACC_ARG][:] = fresh[name]
-            t0 = time.thread_time()
-            fn(*args)
-            us = (time.thread_time() - t0) / n_steps
+            us = cpu_s(fn, args, fresh[name]) / n_steps
             ratios[name].append(us / r)
             best[name] = min(best[name], us * 1e6)
     # A guest's CPU clock also counts the time the host takes the core away, so on a shared

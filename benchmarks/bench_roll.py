@@ -63,20 +63,24 @@ def kernel_args(plane: str, tire_model: str, duration_s: float, vehicle: str,
 ACC_ARG = 23
 
 
+def cpu_s(fn, args, fresh) -> float:
+    """Seconds of this thread's CPU time of one call ``fn(*args)`` of a kernel, its stream
+    accumulator first reset to `fresh` (the kernel runs in this thread, single-threaded: on a
+    shared machine, time spent descheduled does not count)."""
+    args[ACC_ARG][:] = fresh
+    t0 = time.thread_time()
+    fn(*args)
+    return time.thread_time() - t0
+
+
 def best_us_per_step(args, span, repeats: int) -> float:
     """Best of `repeats` calls of `kernel.integrate(*args)` (each with a fresh stream
-    accumulator), in microseconds of this thread's CPU time per RK4 step: descheduled time on
-    a shared machine does not count."""
+    accumulator, `cpu_s`), in microseconds of CPU time per RK4 step."""
     from truckride_sweep.model import kernel
 
     acc = args[ACC_ARG].copy()
     kernel.integrate(*args)  # compile / load from cache
-    best = float("inf")
-    for _ in range(repeats):
-        args[ACC_ARG][:] = acc
-        t0 = time.thread_time()
-        kernel.integrate(*args)
-        best = min(best, time.thread_time() - t0)
+    best = min(cpu_s(kernel.integrate, args, acc) for _ in range(repeats))
     return best / span.n_steps * 1e6
 
 

@@ -12,7 +12,11 @@ preset twice.
 
 from __future__ import annotations
 
+import hashlib
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pandas as pd
@@ -187,10 +191,31 @@ def test_structure_follows_the_laws_not_the_values():
     assert specialise.structure_for(base, "point") != s0
     assert specialise.module_path(specialise.structure_for(base, "point")) != \
         specialise.module_path(s0)
-    # generation is deterministic, and the stream layout is part of the whole structure
+    # the stream layout is part of the whole structure
     bare = s0 + (((0, 0, 0, 0), (), ()),)
-    assert specialise.module_source(bare) == specialise.module_source(bare)
     assert "LAY = (0, 0, 0, 0)" in specialise.module_source(bare)
+
+
+def test_generated_module_is_the_same_in_another_process():
+    """The generated source of a structure does not depend on the process (string hashing is
+    salted per process, so an iteration over a set or dict of names could reorder it): every
+    sweep worker and every later run then finds the same module and its compiled cache."""
+    code = (
+        "import hashlib, sys\n"
+        "from truckride_sweep.model import specialise\n"
+        "from truckride_sweep.model.vehicle import read_vehicle_file\n"
+        "s = specialise.structure_for(read_vehicle_file(sys.argv[1]), 'footprint')\n"
+        "s = s + (((0, 0, 0, 0), (), ()),)\n"
+        "print(hashlib.sha256(specialise.module_source(s).encode()).hexdigest())\n")
+    source = DATA / "tractor-semitrailer-5axle.toml"
+    here = specialise.structure_for(read_vehicle_file(source), "footprint")
+    want = hashlib.sha256(specialise.module_source(here + (((0, 0, 0, 0), (), ()),))
+                          .encode()).hexdigest()
+    for seed in ("1", "2"):
+        out = subprocess.run([sys.executable, "-c", code, str(source)], capture_output=True,
+                             text=True, check=True,
+                             env={**os.environ, "PYTHONHASHSEED": seed}).stdout.strip()
+        assert out == want
 
 
 def _plan(tmp_path, n: int = 2, vehicle: str = "thesis-truck"):
@@ -241,8 +266,7 @@ def test_auto_specialises_what_pays_and_what_is_compiled(tmp_path, monkeypatch):
 def test_sweep_on_either_kernel_writes_the_same_table(tmp_path):
     """`sweep run --kernel specialised` and `--kernel general` write equal metrics (every
     column, every row); the run records which kernel it ran; a wrong choice is exit 2."""
-    plan = _plan(tmp_path, 2)
-    del plan
+    _plan(tmp_path, 2)  # writes the spec
     runner = CliRunner()
     tables = {}
     for variant in ("general", "specialised"):

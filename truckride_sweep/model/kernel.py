@@ -554,13 +554,10 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     sc = data_pointer(coef)
     sm = data_pointer(mix)
     # The nonzero entries of each signal's mix row (most have one or two), in column order:
-    # the sums skip exact zeros, as the specialised kernels' do, so both give the same sums.
-    n_mix = 0
-    for m in range(n_signal * n_q):
-        if sm[m] != 0.0:
-            n_mix += 1
-    mix_j = np.empty(max(n_mix, 1), dtype=np.int64)
-    mix_v = np.empty(max(n_mix, 1))
+    # the sums skip exact zeros (which add nothing), and the specialised kernels read the
+    # same list (`model.specialise`).
+    mix_j = np.empty(max(n_signal * n_q, 1), dtype=np.int64)
+    mix_v = np.empty(max(n_signal * n_q, 1))
     mix_s = np.zeros(n_signal + 1, dtype=np.int64)
     n_mix = 0
     for i in range(n_signal):

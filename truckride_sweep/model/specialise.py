@@ -234,33 +234,26 @@ def stream_structure(args: tuple) -> tuple:
     offsets and filter sections), the non-zero pattern of each signal's ``mix`` row and the
     force groups (`kernel.integrate`'s ``lay``, ``mix``, ``groups``)."""
     lay, mix, groups = args[24], args[26], args[22]
-    n_q = int(args[3])
-    # A sweep's jobs of one vehicle share their layout: the pattern is found once.
-    key = (n_q, lay.tobytes(), mix.tobytes(), groups.tobytes())
-    hit = _STREAM_STRUCTURES.get(key)
-    if hit is None:
-        if len(_STREAM_STRUCTURES) >= 256:
-            _STREAM_STRUCTURES.clear()
-        hit = _STREAM_STRUCTURES[key] = _stream_pattern(n_q, lay, mix, groups)
-    return hit
+    # A sweep's jobs of one vehicle share their stream: the pattern is found once.
+    return _stream_pattern(int(args[3]), np.asarray(lay, dtype=np.int64).tobytes(),
+                           np.asarray(mix, dtype=np.float64).tobytes(),
+                           np.asarray(groups, dtype=np.int64).tobytes())
 
 
-#: `stream_structure` by its arrays' contents (a few per process).
-_STREAM_STRUCTURES: dict[tuple, tuple] = {}
-
-
-def _stream_pattern(n_q: int, lay: np.ndarray, mix: np.ndarray, groups: np.ndarray) -> tuple:
-    """`stream_structure` of the arrays themselves."""
-    n_signal = int(lay[kernel.LAY_N_SIGNAL])
-    rows = np.asarray(mix).reshape(n_signal, n_q) if n_signal else np.zeros((0, n_q))
+@lru_cache(maxsize=256)
+def _stream_pattern(n_q: int, lay_b: bytes, mix_b: bytes, groups_b: bytes) -> tuple:
+    """`stream_structure` of the arrays' contents."""
+    lay = np.frombuffer(lay_b, dtype=np.int64)
+    rows = np.frombuffer(mix_b, dtype=np.float64).reshape(int(lay[kernel.LAY_N_SIGNAL]), n_q)
     pattern = tuple(tuple(int(j) for j in np.flatnonzero(r)) for r in rows)
     return (tuple(int(v) for v in lay), pattern,
-            tuple((int(a), int(b)) for a, b in np.asarray(groups).reshape(-1, 2)))
+            tuple((int(a), int(b)) for a, b in np.frombuffer(groups_b, dtype=np.int64)
+                  .reshape(-1, 2)))
 
 
 #: The streaming block of `kernel.integrate` (its loops over the signal and force channels),
-#: which the specialised kernel replaces by the same calls per channel with constant indices
-#: and the layout as a constant (`_stream_source`).
+#: which the specialised kernel replaces by the same sums and calls per channel with constant
+#: indices and the layout as a constant (`_stream_source`).
 _STREAM_BLOCK_START = "        for i in range(n_signal):\n"
 _STREAM_BLOCK_END = "        stream_count(sa, sl, in_window)\n"
 
@@ -272,9 +265,12 @@ def _stream_source(structure: tuple) -> str:
     n_ts = len(sets)
     k = kernel
     out = []
+    m = 0  # position in the kernel's list of nonzero mix entries (``mvp``), row by row
     for i, cols in enumerate(pattern):
         out.append("x = 0.0")
-        out += [f"x += sm[{n_q * i + j}] * dy[{n_q + j}]" for j in cols]
+        for j in cols:
+            out.append(f"x += mvp[{m}] * dy[{n_q + j}]")
+            m += 1
         out += [f"wy = stream_signal(sa, LAY, sc, {i}, x, in_window)",
                 "if recording:", f"    rec[w0 + {i}, i_rec] = wy"]
     if lay[k.LAY_N_FORCE] > 0:
@@ -304,6 +300,9 @@ def integrate_source(structure: tuple) -> str:
         "    n_pipe = pipes_i.shape[0]\n": f"    n_pipe = {len(pipes)}\n",
         "    n_ax = ax_f.shape[0]\n": f"    n_ax = {n_ax}\n",
         "        _rhs(src, ": "        _rhs_s(src, ",
+        # read only by the streaming block, which is replaced
+        "    n_force = lay[LAY_N_FORCE]\n": "",
+        "    sl = data_pointer(lay)\n": "",
     }
     for old in (*fixed, _STREAM_BLOCK_START, _STREAM_BLOCK_END):
         if src.count(old) != 1:
@@ -420,8 +419,8 @@ def integrate_of(vehicle, tire_model: str, variant: str, args: tuple):
     """The kernel for the `kernel.integrate` arguments `args` of a vehicle's run:
     `kernel.integrate` itself (``"general"``) or the one specialised to the call's structure
     (``"specialised"``). The structure is `structure_of_call(args)`, built here from the
-    vehicle's cached part (`structure_for`) and the call's stream part: 16-25 us a job
-    instead of 50-100."""
+    vehicle's cached part (`structure_for`) and the call's cached stream part
+    (`stream_structure`), so that a sweep's jobs do not build it again each."""
     if variant == "general":
         return kernel.integrate
     return _load(structure_for(vehicle, tire_model) + (stream_structure(args),))
