@@ -335,51 +335,119 @@ def test_causal_rms_matches_analog_reference_on_a_simulated_truck(truck_run):
 
 
 @njit(cache=False)
-def _stream(coef, x):
-    """A jitted time loop calling the per-sample update, as the kernel will."""
-    state = np.zeros(2 * (coef.size // 5))
-    out = np.empty_like(x)
-    for i in range(x.size):
-        out[i] = filt.sos_step(coef, state, x[i])
-    return out
+def _stream_pair(coef, n_sections, xa, xb):
+    """A jitted time loop calling the two-lane per-sample update, as the kernel does."""
+    state = np.zeros(filt.PAIR_STATES * n_sections)
+    ya, yb = np.empty_like(xa), np.empty_like(xb)
+    for i in range(xa.size):
+        ya[i], yb[i] = filt.sos_pair_step_at(coef, 0, state, 0, n_sections, xa[i], xb[i])
+    return ya, yb
 
 
 @njit(cache=False)
-def _stream_packed(coef, sections, x1, x2):
-    """Two filters packed in one coefficient array (sections[0] then sections[1] sections),
-    with their states packed in one state array, advanced together sample by sample."""
+def _stream_packed(coef, sections, x1, x2, x3, x4):
+    """Two pairs of filters packed in one coefficient array (sections[0] then sections[1]
+    sections) and one state array (in the other order), advanced together sample by sample."""
     n1, n2 = sections[0], sections[1]
-    state = np.zeros(2 * (n1 + n2))
-    y1, y2 = np.empty_like(x1), np.empty_like(x2)
+    state = np.zeros(filt.PAIR_STATES * (n1 + n2))
+    y1, y2, y3, y4 = np.empty_like(x1), np.empty_like(x2), np.empty_like(x3), np.empty_like(x4)
     for i in range(x1.size):
-        y1[i] = filt.sos_step_at(coef, 0, state, n2, n1, x1[i])
-        y2[i] = filt.sos_step_at(coef, n1, state, 0, n2, x2[i])
-    return y1, y2
+        y1[i], y2[i] = filt.sos_pair_step_at(coef, 0, state, n2, n1, x1[i], x2[i])
+        y3[i], y4[i] = filt.sos_pair_step_at(coef, n1, state, 0, n2, x3[i], x4[i])
+    return y1, y2, y3, y4
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_per_sample_update_equals_whole_record(name):
-    """The numba per-sample update inside a jitted loop gives `weight_causal`'s output (scipy
-    sosfilt, same recursion) to 1e-12 of the output's peak, on 60 s of truck-like noise."""
+def _coefficients(name, fs):
+    return None if name is None else filt.weighting_coefficients(name, fs)
+
+
+#: Lane pairs: two weightings of different lengths (the shorter padded), the same one twice,
+#: and a weighting beside no filter (which passes its input through).
+PAIRS = [("Wk", "We"), ("Wd", "Wc"), ("Wk", "Wk"), ("We", None), (None, "Wk")]
+
+
+@pytest.mark.parametrize("pair", PAIRS, ids=lambda p: f"{p[0]}-{p[1]}")
+def test_per_sample_update_equals_whole_record(pair):
+    """The numba two-lane per-sample update inside a jitted loop gives, lane by lane,
+    `weight_causal`'s output (scipy sosfilt, the same recursion rounded in another order) to
+    3e-12 of the output's peak, on 60 s of truck-like noise (measured: 0.7-1.6e-12; each of
+    the two is within 1.6e-12 of an 80-bit evaluation, next test); a lane without a filter
+    returns its input exactly."""
     fs = 1000.0
-    x = _truck_like(np.random.default_rng(3), 60_000, fs)
-    ref = filt.weight_causal(name, x, fs)
-    got = _stream(filt.weighting_coefficients(name, fs), x)
-    assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref))
+    rng = np.random.default_rng(3)
+    x = [_truck_like(rng, 60_000, fs) for _ in pair]
+    coef = filt.pair_coefficients(*(_coefficients(name, fs) for name in pair))
+    got = _stream_pair(coef, coef.size // filt.PAIR_COEFS, *x)
+    for name, xi, yi in zip(pair, x, got, strict=True):
+        if name is None:
+            np.testing.assert_array_equal(yi, xi)
+            continue
+        ref = filt.weight_causal(name, xi, fs)
+        assert np.max(np.abs(yi - ref)) <= 3e-12 * np.max(np.abs(ref)), name
+
+
+def _sosfilt_extended(name, x, fs):
+    """The recursion of `sos_pair_step_at` in numpy's long double (80-bit on x86-64, 64-bit
+    mantissa): a reference 2^11 times finer than float64, rounded to float64 at the end."""
+    y = np.asarray(x, dtype=np.longdouble)
+    for b0, b1, b2, a1, a2 in filt.weighting_coefficients(name, fs).reshape(-1, 5).astype(
+            np.longdouble):
+        s1 = s2 = np.longdouble(0.0)
+        out = np.empty_like(y)
+        for n, v in enumerate(y):
+            out[n] = o = b0 * v + s1
+            s1 = b1 * v - a1 * o + s2
+            s2 = b2 * v - a2 * o
+        y = out
+    return y.astype(np.float64)
+
+
+def test_per_sample_update_against_extended_precision():
+    """Both lanes of Wk-We and Wd-Wc within 2e-12 of their output's peak of the same recursion
+    in extended precision, on 20 s of truck-like noise (measured: 0.4-1.5e-12; sosfilt
+    0.5-1.0e-12): the filter's own rounding, amplified by its poles near z = 1 (0.4 Hz
+    high-pass at 1 kHz), not a fault of the two-lane form."""
+    assert np.finfo(np.longdouble).nmant >= 63, "the reference needs an 80-bit long double"
+    fs = 1000.0
+    rng = np.random.default_rng(5)
+    for pair in (("Wk", "We"), ("Wd", "Wc")):
+        x = [_truck_like(rng, 20_000, fs) for _ in pair]
+        coef = filt.pair_coefficients(*(filt.weighting_coefficients(n, fs) for n in pair))
+        got = _stream_pair(coef, coef.size // filt.PAIR_COEFS, *x)
+        for name, xi, yi in zip(pair, x, got, strict=True):
+            ref = _sosfilt_extended(name, xi, fs)
+            assert np.max(np.abs(yi - ref)) <= 2e-12 * np.max(np.abs(ref)), name
+
+
+def test_pair_coefficients_interleave_and_pad():
+    """Per section b0, b1, b2, -a1, -a2, each for lane 0 then lane 1; the shorter filter (We,
+    3 sections) gets an identity fourth section, a missing one identity sections only."""
+    wk, we = filt.weighting_coefficients("Wk", 1000.0), filt.weighting_coefficients("We", 1000.0)
+    c = filt.pair_coefficients(wk, we).reshape(4, 5, 2)
+    sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
+    np.testing.assert_array_equal(c[:, :, 0], wk.reshape(4, 5) * sign)
+    np.testing.assert_array_equal(c[:3, :, 1], we.reshape(3, 5) * sign)
+    np.testing.assert_array_equal(c[3, :, 1], [1.0, 0.0, 0.0, 0.0, 0.0])
+    alone = filt.pair_coefficients(None, we).reshape(3, 5, 2)
+    np.testing.assert_array_equal(alone[:, :, 0], np.tile([1.0, 0, 0, 0, 0], (3, 1)))
+    assert filt.pair_coefficients(None, None).size == 0
 
 
 def test_packed_filters_and_states():
-    """Wk and We sharing one coefficient array and one state array (offsets in sections; the
-    states stored in the other order) equal their separate whole-record outputs to 1e-12."""
+    """Two pairs (Wk with We, Wd with Wc) sharing one coefficient array and one state array
+    (offsets in sections; the states stored in the other order) equal their separate
+    whole-record outputs to 3e-12 of the peak (as the previous test)."""
     fs = 1000.0
     rng = np.random.default_rng(4)
-    x1, x2 = _truck_like(rng, 20_000, fs), _truck_like(rng, 20_000, fs)
-    wk, we = filt.weighting_coefficients("Wk", fs), filt.weighting_coefficients("We", fs)
-    coef = np.concatenate([wk, we])
-    y1, y2 = _stream_packed(coef, np.array([wk.size // 5, we.size // 5]), x1, x2)
-    for got, name, x in ((y1, "Wk", x1), (y2, "We", x2)):
-        ref = filt.weight_causal(name, x, fs)
-        assert np.max(np.abs(got - ref)) <= 1e-12 * np.max(np.abs(ref)), name
+    x = [_truck_like(rng, 20_000, fs) for _ in range(4)]
+    names = ("Wk", "We", "Wd", "Wc")
+    c1 = filt.pair_coefficients(*(filt.weighting_coefficients(n, fs) for n in names[:2]))
+    c2 = filt.pair_coefficients(*(filt.weighting_coefficients(n, fs) for n in names[2:]))
+    sections = np.array([c1.size, c2.size]) // filt.PAIR_COEFS
+    got = _stream_packed(np.concatenate([c1, c2]), sections, *x)
+    for yi, name, xi in zip(got, names, x, strict=True):
+        ref = filt.weight_causal(name, xi, fs)
+        assert np.max(np.abs(yi - ref)) <= 3e-12 * np.max(np.abs(ref)), name
 
 
 def llvm_allocates(func, *args) -> bool:
@@ -391,7 +459,8 @@ def llvm_allocates(func, *args) -> bool:
 
 
 def _one_update(coef, state, x):
-    return filt.sos_step_at(coef, 0, state, 0, 4, x) + filt.sos_step(coef, state, x)
+    ya, yb = filt.sos_pair_step_at(coef, 0, state, 0, 4, x, x)
+    return ya + yb
 
 
 def _allocating(coef, state, x):
@@ -401,9 +470,10 @@ def _allocating(coef, state, x):
 def test_per_sample_update_does_not_allocate():
     """The compiled update contains no call into numba's allocator; the check finds the call in
     a function that does allocate (so it can fail)."""
-    coef = np.array(filt.weighting_coefficients("Wk", 1000.0))
-    assert not llvm_allocates(_one_update, coef, np.zeros(8), 1.0)
-    assert llvm_allocates(_allocating, coef, np.zeros(8), 1.0)
+    wk = filt.weighting_coefficients("Wk", 1000.0)
+    coef = filt.pair_coefficients(wk, wk)
+    assert not llvm_allocates(_one_update, coef, np.zeros(16), 1.0)
+    assert llvm_allocates(_allocating, coef, np.zeros(16), 1.0)
 
 
 if __name__ == "__main__":

@@ -143,7 +143,9 @@ def test_measures_at_another_driver_offset_come_from_the_records():
 def test_layout_is_generic_over_channels():
     """Three force channels and five signals (two unweighted, Wk, Wd and Wc: no names or axles
     in the helpers) fed through `replay`: every statistic equals numpy's of the window; the
-    weighted outputs equal sosfilt's from the first sample (1e-12)."""
+    weighted outputs equal sosfilt's from the first sample (3e-12 of their peak: the same
+    recursion in two orders of rounding; on this random walk, whose drift the 0.4 Hz high-pass
+    sections amplify, each is 1.1-2.0e-12 from an 80-bit evaluation, measured)."""
     fs, n, k0 = 1000.0, 20_000, 4_000
     rng = np.random.default_rng(11)
     forces = np.vstack([30e3 + 3e3 * rng.normal(size=n), np.maximum(5e3 * rng.normal(size=n), 0),
@@ -172,7 +174,7 @@ def test_layout_is_generic_over_channels():
             np.testing.assert_array_equal(weighted[i], x)
             continue
         y = causal(w, x, fs)
-        assert np.max(np.abs(weighted[i] - y)) <= 1e-12 * np.max(np.abs(y))
+        assert np.max(np.abs(weighted[i] - y)) <= 3e-12 * np.max(np.abs(y))
         assert sstats[name].rms_weighted == pytest.approx(np.sqrt(np.mean(y[k0:] ** 2)), rel=REL)
         assert sstats[name].vdv_weighted == pytest.approx((np.sum(y[k0:] ** 4) / fs) ** 0.25,
                                                           rel=REL)
@@ -216,15 +218,17 @@ def test_compensated_sums_keep_a_long_window_exact():
 
 
 def _helpers_once(acc, lay, coef):
-    y = stream.stream_signal(acc, lay, coef, 0, 1.0, True)
-    stream.stream_force(acc, lay, 0, 2.0, 0.1, True)
-    stream.stream_count(acc, lay, True)
-    return y
+    ya, yb = stream.stream_signal_pair(acc, lay, coef, 0, 1.0, 0.5, True)
+    stream.stream_force(acc, lay, 0, 2.0, True)
+    stream.stream_patch(acc, lay, 0, 0.1, True)
+    stream.stream_count(acc, lay, 127, 0)
+    stream.stream_close(acc, 128, 0)
+    return ya + yb
 
 
 def test_helpers_do_not_allocate():
     """The per-sample helpers compile to code without a call into numba's allocator."""
-    layout = stream.stream_layout(("f",), (("x", "Wk"),), 1000.0)
+    layout = stream.stream_layout(("f",), (("x", "Wk"), ("y", "We")), 1000.0)
     acc = layout.new_accumulator()
     assert not llvm_allocates(_helpers_once, acc, np.array(layout.lay), np.array(layout.coef))
 

@@ -11,8 +11,11 @@ from functools import lru_cache
 
 import numpy as np
 from numba import njit
+from numba.core import types
+from numba.extending import intrinsic
 from scipy import signal as sps
 
+from truckride_sweep.core import lanes
 from truckride_sweep.core.checks import check_number, check_signal
 from truckride_sweep.core.errors import InputError
 from truckride_sweep.measures.weightings import (
@@ -26,8 +29,8 @@ __all__ = [
     "MIN_SAMPLE_RATE_HZ",
     "check_sample_rate",
     "check_time_step",
-    "sos_step",
-    "sos_step_at",
+    "pair_coefficients",
+    "sos_pair_step_at",
     "weight_causal",
     "weighting_coefficients",
     "weighting_sos",
@@ -213,7 +216,8 @@ def _flat(name: str, fs: float) -> np.ndarray:
 
 def weighting_coefficients(name: str, sample_rate_hz: float, *,
                            below_minimum_rate: bool = False) -> np.ndarray:
-    """The sections of `weighting_sos` as one flat float64 array for `sos_step` (read-only).
+    """The sections of `weighting_sos` as one flat float64 array (read-only; two of them
+    make the coefficients of `sos_pair_step_at` with `pair_coefficients`).
 
     With ``below_minimum_rate=True`` a rate under `MIN_SAMPLE_RATE_HZ` is designed too (the
     design exists at any rate, but no longer follows Annex A within tolerance: for studies of
@@ -222,8 +226,7 @@ def weighting_coefficients(name: str, sample_rate_hz: float, *,
     Returns
     -------
     numpy.ndarray
-        [b0, b1, b2, a1, a2] of each section in turn, length 5 * n_sections; the matching
-        state array is ``np.zeros(2 * n_sections)``.
+        [b0, b1, b2, a1, a2] of each section in turn, length 5 * n_sections.
     """
     if below_minimum_rate:
         check_number(sample_rate_hz, "sample_rate_hz", "positive")
@@ -232,31 +235,81 @@ def weighting_coefficients(name: str, sample_rate_hz: float, *,
     return _flat(weighting_parameters(name).name, float(sample_rate_hz))
 
 
+#: Coefficients per section of a pair of filters (`pair_coefficients`): b0, b1, b2, -a1, -a2,
+#: each for lane 0 then lane 1.
+PAIR_COEFS = 10
+#: States per section of a pair: s1 and s2 of the transposed direct form II, each for both lanes.
+PAIR_STATES = 4
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0, 0.0])
+
+
+def pair_coefficients(coef_a: np.ndarray | None, coef_b: np.ndarray | None) -> np.ndarray:
+    """Two filters' sections (`weighting_coefficients`, or None: no filter) interleaved for
+    `sos_pair_step_at`: per section [b0, b1, b2, -a1, -a2], each for lane 0 then lane 1.
+
+    The shorter filter (or a missing one) is padded with identity sections (b0 = 1, the rest
+    0), which pass their input through exactly: 1 x + 0 = x, and their states stay 0.
+
+    Returns
+    -------
+    numpy.ndarray
+        float64, `PAIR_COEFS` per section, as many sections as the longer filter has (0 when
+        neither lane is filtered).
+    """
+    rows = [np.zeros((0, 5)) if c is None else np.asarray(c, dtype=np.float64).reshape(-1, 5)
+            for c in (coef_a, coef_b)]
+    n = max(r.shape[0] for r in rows)
+    lanes = [np.vstack([r, np.tile(_IDENTITY, (n - r.shape[0], 1))]) for r in rows]
+    sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
+    return np.ascontiguousarray(np.stack([lanes[0] * sign, lanes[1] * sign], axis=2).ravel())
+
+
+@intrinsic
+def _biquad_pair(typingctx, coef, c, state, s, xa, xb):
+    """One biquad section on two lanes (see `sos_pair_step_at`): coefficients at
+    ``coef[c : c + 10]``, states at ``state[s : s + 4]``; returns (ya, yb)."""
+    if not (lanes.accepts(coef) and lanes.accepts(state) and isinstance(c, types.Integer)
+            and isinstance(s, types.Integer)):
+        return None
+    sig = types.UniTuple(types.float64, 2)(coef, c, state, s, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        ty = signature.args
+        cp = lanes.data_address(context, builder, ty[0], args[0])
+        sp = lanes.data_address(context, builder, ty[2], args[2])
+        ci = lanes.index_i64(context, builder, args[1], ty[1])
+        si = lanes.index_i64(context, builder, args[3], ty[3])
+        x = lanes.pack(builder, args[4], args[5])
+        b0, b1, b2, na1, na2 = (lanes.load_pair(builder, cp, ci, 2 * k) for k in range(5))
+        s1 = lanes.load_pair(builder, sp, si, 0)
+        s2 = lanes.load_pair(builder, sp, si, 2)
+        # y = b0 x + s1; s1 <- b1 x - a1 y + s2; s2 <- b2 x - a2 y (sosfilt's recursion)
+        y = lanes.fma(builder, b0, x, s1)
+        s1 = lanes.fma(builder, b1, x, lanes.fma(builder, na1, y, s2))
+        s2 = lanes.fma(builder, b2, x, builder.fmul(na2, y))
+        lanes.store_pair(builder, s1, sp, si, 0)
+        lanes.store_pair(builder, s2, sp, si, 2)
+        return context.make_tuple(builder, signature.return_type,
+                                  [lanes.lane(builder, y, 0), lanes.lane(builder, y, 1)])
+
+    return sig, codegen
+
+
 @njit(inline="always", cache=True, nogil=True)
-def sos_step_at(coef, c0, state, s0, n_sections, x):
-    """Advance `n_sections` cascaded biquads by one input sample; return the output sample.
+def sos_pair_step_at(coef, c0, state, s0, n_sections, xa, xb):
+    """Advance two cascades of biquads by one input sample each; return their output samples.
 
     The digital weighting of docs/model.md section 7 (thesis (3.12)-(3.16)) with the
-    coefficients of `weighting_coefficients`; transposed direct form II per section, the same
-    recursion as `scipy.signal.sosfilt`. Section k uses ``coef[5 (c0 + k) : 5 (c0 + k) + 5]`` =
-    [b0, b1, b2, a1, a2] and updates ``state[2 (s0 + k) : 2 (s0 + k) + 2]`` in place, so several
-    filters and channels can share one coefficient and one state array. No validation, no
-    allocation.
+    coefficients of `weighting_coefficients` interleaved by `pair_coefficients`: transposed
+    direct form II per section, the recursion of `scipy.signal.sosfilt`, on two lanes of one
+    vector instruction (each product and sum rounded as one fused multiply-add, on every
+    machine). Section k uses ``coef[10 (c0 + k) : 10 (c0 + k) + 10]`` and updates
+    ``state[4 (s0 + k) : 4 (s0 + k) + 4]`` in place (arrays or `data_pointer`s of them), so
+    several pairs share one coefficient and one state array. No validation, no allocation.
     """
     for k in range(n_sections):
-        c = 5 * (c0 + k)
-        s = 2 * (s0 + k)
-        y = coef[c] * x + state[s]
-        state[s] = coef[c + 1] * x - coef[c + 3] * y + state[s + 1]
-        state[s + 1] = coef[c + 2] * x - coef[c + 4] * y
-        x = y
-    return x
-
-
-@njit(inline="always", cache=True, nogil=True)
-def sos_step(coef, state, x):
-    """`sos_step_at` over the whole of `coef` (5 per section) and `state` (2 per section)."""
-    return sos_step_at(coef, 0, state, 0, coef.size // 5, x)
+        xa, xb = _biquad_pair(coef, PAIR_COEFS * (c0 + k), state, PAIR_STATES * (s0 + k), xa, xb)
+    return xa, xb
 
 
 def weight_causal(name: str, signal, sample_rate_hz: float) -> np.ndarray:

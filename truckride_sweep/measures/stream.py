@@ -1,7 +1,8 @@
 """Measures streamed sample by sample inside a time loop (docs/model.md section 7): a layout
 built here in Python, one flat float64 accumulator array per run, the numba helpers a kernel
-calls once per sample (any number of force and signal channels, nothing named), a replay of
-the same helpers over recorded arrays, and the statistics of a finished accumulator.
+calls once per sample (any number of force and signal channels, nothing named; the signals
+two at a time, on the two lanes of one vector instruction), a replay of the same helpers over
+recorded arrays, and the statistics of a finished accumulator.
 """
 
 from __future__ import annotations
@@ -12,9 +13,18 @@ from functools import lru_cache
 
 import numpy as np
 from numba import njit
+from numba.core import types
+from numba.extending import intrinsic
 
+from truckride_sweep.core import lanes
 from truckride_sweep.core.pointers import data_pointer
-from truckride_sweep.measures.filters import sos_step_at, weighting_coefficients
+from truckride_sweep.measures.filters import (
+    PAIR_COEFS,
+    PAIR_STATES,
+    pair_coefficients,
+    sos_pair_step_at,
+    weighting_coefficients,
+)
 from truckride_sweep.measures.weightings import weighting_parameters
 
 __all__ = [
@@ -23,32 +33,36 @@ __all__ = [
     "StreamLayout",
     "replay",
     "statistics",
+    "stream_close",
     "stream_count",
     "stream_force",
     "stream_layout",
-    "stream_signal",
+    "stream_patch",
+    "stream_signal_pair",
 ]
 
-# Layout vector ``lay`` (int64): a header, then three entries per signal channel.
+# Layout vector ``lay`` (int64): a header, then three entries per pair of signal channels.
 LAY_N_FORCE = 0  # number of force channels
 LAY_N_SIGNAL = 1  # number of signal channels
 LAY_FORCE_BASE = 2  # index in ``acc`` of force channel 0's block
-LAY_SIGNAL_BASE = 3  # index in ``acc`` of signal channel 0's block
+LAY_SIGNAL_BASE = 3  # index in ``acc`` of signal pair 0's block
 LAY_HEADER = 4
-#: Per signal channel i, at ``LAY_HEADER + 3 i``: first coefficient section of its filter in
-#: ``coef``, first state section in ``acc`` (section k's two states at 2 (s0 + k)), number of
-#: sections (0: unweighted).
-LAY_PER_SIGNAL = 3
+#: Signal channels 2 p and 2 p + 1 are pair p, advanced together (`stream_signal_pair`; an odd
+#: last channel has an idle partner fed zeros). Per pair, at ``LAY_HEADER + 3 p``: first
+#: section of its interleaved filter coefficients in ``coef`` (`filters.pair_coefficients`,
+#: `PAIR_COEFS` per section), first state section in ``acc`` (section k's states at
+#: 4 (s0 + k)), number of sections (0: neither channel weighted).
+LAY_PER_PAIR = 3
 
-# Accumulator ``acc`` (float64): the window sample count, the count of the current partial
-# sums, then the blocks, then the filter states.
+# Accumulator ``acc`` (float64): the window sample count (set by `stream_close`), then the
+# blocks, then the filter states.
 ACC_COUNT = 0
-ACC_PARTIAL = 1
-_ACC_HEADER = 2
+_ACC_HEADER = 1
 #: Samples summed plainly before the partial sums are folded into the compensated totals:
 #: cascade summation, whose error does not grow with the window (a plain sum of 128 terms is
 #: exact to 128 eps; the totals are Kahan sums of the partials). It keeps the per-sample work
-#: to one add per sum.
+#: to one add per sum. A power of two: the fold is due when the window's sample index, masked
+#: by FOLD_SAMPLES - 1, is all ones (no counter in memory).
 FOLD_SAMPLES = 128
 #: Slots of a force channel's block. The force is scaled by a reference (``F_REF``, a run's
 #: static load: u = F / F_ref), and the first two moments are taken of u - 1, so that the
@@ -60,20 +74,46 @@ FOLD_SAMPLES = 128
     F_MAX, F_MIN, F_HOP, F_PMIN, F_PMAX,
 ) = range(19)
 FORCE_SLOTS = 20
-#: Slots of a signal channel's block: partial sums of x^2, y^2, y^4 (y the weighted signal),
-#: then their compensated totals.
+#: Slots of a signal pair's block, each two float64 (channel 2 p, then 2 p + 1): partial sums
+#: of x^2, y^2, y^4 (y the weighted signal), then their compensated totals.
 (S_QX2, S_QY2, S_QY4, S_X2, S_CX2, S_Y2, S_CY2, S_Y4, S_CY4) = range(9)
-SIGNAL_SLOTS = 10
+PAIR_SLOTS = 18
+
+
+def _n_pairs(n_signal: int) -> int:
+    return (n_signal + 1) // 2
 
 
 @njit(nogil=True, cache=True, inline="always")
-def _kahan_add(acc, i, x):
-    """Kahan-compensated ``acc[i] += x``, the running compensation in ``acc[i + 1]`` (the sum
-    is ``acc[i] - acc[i + 1]``)."""
-    y = x - acc[i + 1]
+def _kahan_add(acc, i, c, x):
+    """Kahan-compensated ``acc[i] += x``, the running compensation in ``acc[c]`` (the sum is
+    ``acc[i] - acc[c]``)."""
+    y = x - acc[c]
     t = acc[i] + y
-    acc[i + 1] = (t - acc[i]) - y
+    acc[c] = (t - acc[i]) - y
     acc[i] = t
+
+
+@intrinsic
+def _add_squares_pair(typingctx, acc, b, xa, xb, ya, yb):
+    """``acc[b : b + 2] += x^2``, ``acc[b + 2 : b + 4] += y^2``, ``acc[b + 4 : b + 6] += y^4``
+    on the two lanes (x = (xa, xb), y = (ya, yb)), each sum a fused multiply-add."""
+    if not (lanes.accepts(acc) and isinstance(b, types.Integer)):
+        return None
+    sig = types.void(acc, b, types.float64, types.float64, types.float64, types.float64)
+
+    def codegen(context, builder, signature, args):
+        ap = lanes.data_address(context, builder, signature.args[0], args[0])
+        bi = lanes.index_i64(context, builder, args[1], signature.args[1])
+        x = lanes.pack(builder, args[2], args[3])
+        y = lanes.pack(builder, args[4], args[5])
+        y2 = builder.fmul(y, y)
+        for k, (u, v) in enumerate(((x, x), (y, y), (y2, y2))):
+            total = lanes.fma(builder, u, v, lanes.load_pair(builder, ap, bi, 2 * k))
+            lanes.store_pair(builder, total, ap, bi, 2 * k)
+        return context.get_dummy_value()
+
+    return sig, codegen
 
 
 @njit(nogil=True, cache=True)
@@ -83,35 +123,41 @@ def _fold(acc, lay):
     for j in range(lay[LAY_N_FORCE]):
         b = fb + FORCE_SLOTS * j
         for q, t in ((F_Q1, F_S1), (F_Q2, F_S2), (F_Q4, F_S4), (F_QP, F_SP)):
-            _kahan_add(acc, b + t, acc[b + q])
+            _kahan_add(acc, b + t, b + t + 1, acc[b + q])
             acc[b + q] = 0.0
     sb = lay[LAY_SIGNAL_BASE]
-    for i in range(lay[LAY_N_SIGNAL]):
-        b = sb + SIGNAL_SLOTS * i
-        for q, t in ((S_QX2, S_X2), (S_QY2, S_Y2), (S_QY4, S_Y4)):
-            _kahan_add(acc, b + t, acc[b + q])
-            acc[b + q] = 0.0
-    acc[ACC_PARTIAL] = 0.0
+    for p in range((lay[LAY_N_SIGNAL] + 1) // 2):
+        for c in range(2):
+            b = sb + PAIR_SLOTS * p + c
+            for q, t in ((S_QX2, S_X2), (S_QY2, S_Y2), (S_QY4, S_Y4)):
+                _kahan_add(acc, b + 2 * t, b + 2 * t + 2, acc[b + 2 * q])
+                acc[b + 2 * q] = 0.0
 
 
 @njit(nogil=True, cache=True, inline="always")
-def stream_count(acc, lay, in_window):
-    """Count one sample of the metric window (call once per sample, after the channels); every
-    `FOLD_SAMPLES` samples the partial sums are folded into the totals."""
-    if in_window:
-        acc[ACC_COUNT] += 1.0
-        acc[ACC_PARTIAL] += 1.0
-        if acc[ACC_PARTIAL] >= FOLD_SAMPLES:
-            _fold(acc, lay)
+def stream_count(acc, lay, k, k0):
+    """End sample `k` of a stream whose metric window starts at sample `k0` (call once per
+    sample, after the channels): every `FOLD_SAMPLES` samples of the window the partial sums
+    are folded into the totals. The count itself is `stream_close`'s."""
+    if k >= k0 and ((k - k0) & (FOLD_SAMPLES - 1)) == FOLD_SAMPLES - 1:
+        _fold(acc, lay)
 
 
 @njit(nogil=True, cache=True, inline="always")
-def stream_force(acc, lay, j, force, patch, in_window):
-    """Accumulate one sample of force channel `j` (N) and its contact-patch length (m).
+def stream_close(acc, n_samples, k0):
+    """Close a stream of `n_samples` samples (0 .. n_samples - 1) whose metric window starts
+    at sample `k0`: record the window's sample count (the statistics divide by it)."""
+    acc[ACC_COUNT] = max(n_samples - k0, 0)
+
+
+@njit(nogil=True, cache=True, inline="always")
+def stream_force(acc, lay, j, force, in_window):
+    """Accumulate one sample of force channel `j` (N).
 
     Statistics of docs/model.md section 7: mean and variance (for DLC), fourth moment (road
-    stress factor), maximum, minimum, hop count (force <= 0), patch mean, minimum and maximum.
-    ``acc`` and ``lay`` are arrays or `data_pointer`s of them; no validation.
+    stress factor), maximum, minimum, hop count (force <= 0); its contact-patch length is
+    `stream_patch`'s. ``acc`` and ``lay`` are arrays or `data_pointer`s of them; no
+    validation.
     """
     if in_window:
         b = lay[LAY_FORCE_BASE] + FORCE_SLOTS * j
@@ -125,32 +171,40 @@ def stream_force(acc, lay, j, force, patch, in_window):
         acc[b + F_MIN] = min(acc[b + F_MIN], force)
         if force <= 0.0:
             acc[b + F_HOP] += 1.0
+
+
+@njit(nogil=True, cache=True, inline="always")
+def stream_patch(acc, lay, j, patch, in_window):
+    """Accumulate one sample of force channel `j`'s contact-patch length (m): mean, minimum,
+    maximum. A stream without patches (point tires: length 0 at every sample) skips it, its
+    accumulator made with ``patch=False`` (`StreamLayout.new_accumulator`)."""
+    if in_window:
+        b = lay[LAY_FORCE_BASE] + FORCE_SLOTS * j
         acc[b + F_QP] += patch
         acc[b + F_PMIN] = min(acc[b + F_PMIN], patch)
         acc[b + F_PMAX] = max(acc[b + F_PMAX], patch)
 
 
 @njit(nogil=True, cache=True, inline="always")
-def stream_signal(acc, lay, coef, i, x, in_window):
-    """Advance signal channel `i` by one sample `x` and return its weighted value.
+def stream_signal_pair(acc, lay, coef, p, xa, xb, in_window):
+    """Advance signal pair `p` (channels 2 p and 2 p + 1) by one sample each, `xa` and `xb`;
+    return their weighted values.
 
-    The channel's weighting filter (if any, `measures.filters.sos_step_at` with its states in
-    ``acc``) advances at every sample from the first, run-in included; the sums of x^2, y^2
-    and y^4 (rms, weighted rms, VDV) take only samples of the metric window. An unweighted
-    channel returns `x`. No validation.
+    The channels' weighting filters (`measures.filters.sos_pair_step_at`, states in ``acc``)
+    advance at every sample from the first, run-in included; the sums of x^2, y^2 and y^4
+    (rms, weighted rms, VDV) take only samples of the metric window. An unweighted channel
+    returns its sample (its lane's sections pass it through). The idle partner of an odd last
+    channel is fed 0. No validation.
     """
-    h = LAY_HEADER + LAY_PER_SIGNAL * i
+    h = LAY_HEADER + LAY_PER_PAIR * p
     n_sec = lay[h + 2]
-    y = x
+    ya = xa
+    yb = xb
     if n_sec > 0:
-        y = sos_step_at(coef, lay[h], acc, lay[h + 1], n_sec, x)
+        ya, yb = sos_pair_step_at(coef, lay[h], acc, lay[h + 1], n_sec, xa, xb)
     if in_window:
-        b = lay[LAY_SIGNAL_BASE] + SIGNAL_SLOTS * i
-        acc[b + S_QX2] += x * x
-        y2 = y * y
-        acc[b + S_QY2] += y2
-        acc[b + S_QY4] += y2 * y2
-    return y
+        _add_squares_pair(acc, lay[LAY_SIGNAL_BASE] + PAIR_SLOTS * p, xa, xb, ya, yb)
+    return ya, yb
 
 
 @njit(nogil=True, cache=True)
@@ -162,11 +216,18 @@ def _replay(acc, lay, coef, forces, patches, signals, window_start, weighted):
     n_signal = lay[LAY_N_SIGNAL]
     for k in range(forces.shape[1] if n_force > 0 else signals.shape[1]):
         in_window = k >= window_start
-        for i in range(n_signal):
-            weighted[i, k] = stream_signal(a, ly, c, i, signals[i, k], in_window)
+        for p in range((n_signal + 1) // 2):
+            i = 2 * p
+            xb = signals[i + 1, k] if i + 1 < n_signal else 0.0
+            ya, yb = stream_signal_pair(a, ly, c, p, signals[i, k], xb, in_window)
+            weighted[i, k] = ya
+            if i + 1 < n_signal:
+                weighted[i + 1, k] = yb
         for j in range(n_force):
-            stream_force(a, ly, j, forces[j, k], patches[j, k], in_window)
-        stream_count(a, ly, in_window)
+            stream_force(a, ly, j, forces[j, k], in_window)
+            stream_patch(a, ly, j, patches[j, k], in_window)
+        stream_count(a, ly, k, window_start)
+    stream_close(a, forces.shape[1] if n_force > 0 else signals.shape[1], window_start)
 
 
 @dataclass(frozen=True)
@@ -196,11 +257,13 @@ class StreamLayout:
     coef: np.ndarray
     size: int
 
-    def new_accumulator(self, force_ref_n=None) -> np.ndarray:
+    def new_accumulator(self, force_ref_n=None, patch: bool = True) -> np.ndarray:
         """A fresh accumulator array (filters at rest, sums at zero, extremes at +-inf).
 
         `force_ref_n` gives each force channel's reference (its static load, N; default 1):
-        any positive value works, one near the mean force keeps the variance exact.
+        any positive value works, one near the mean force keeps the variance exact. With
+        ``patch=False`` the kernel streams no patch (`stream_patch`): the patch statistics
+        start, and stay, at those of a patch of length 0 at every sample (a point tire's).
         """
         acc = np.zeros(self.size)
         base = int(self.lay[LAY_FORCE_BASE])
@@ -209,8 +272,10 @@ class StreamLayout:
             b = base + FORCE_SLOTS * j
             acc[b + F_REF] = ref
             acc[b + F_INV_REF] = 1.0 / ref
-            acc[b + F_MAX] = acc[b + F_PMAX] = -math.inf
-            acc[b + F_MIN] = acc[b + F_PMIN] = math.inf
+            acc[b + F_MAX] = -math.inf
+            acc[b + F_MIN] = math.inf
+            acc[b + F_PMAX] = -math.inf if patch else 0.0
+            acc[b + F_PMIN] = math.inf if patch else 0.0
         return acc
 
 
@@ -237,44 +302,36 @@ def stream_layout(forces: tuple[str, ...], signals: tuple[tuple[str, str | None]
         An unknown weighting, or a rate too low for one (`filters.check_sample_rate`).
     """
     fs = float(sample_rate_hz)
-    coef_parts: list[np.ndarray] = []
-    first_section: dict[str, int] = {}
-    n_coef_sections = 0
-    per_signal = []
-    for _name, weighting in signals:
-        if weighting is None:
-            per_signal.append((None, 0))
-            continue
-        key = weighting_parameters(weighting).name
-        c = weighting_coefficients(key, fs, below_minimum_rate=below_minimum_rate)
-        if key not in first_section:
-            first_section[key] = n_coef_sections
-            coef_parts.append(c)
-            n_coef_sections += c.size // 5
-        per_signal.append((key, int(c.size // 5)))
+    filters = [None if weighting is None else weighting_coefficients(
+        weighting_parameters(weighting).name, fs, below_minimum_rate=below_minimum_rate)
+        for _name, weighting in signals]
+    n_pairs = _n_pairs(len(signals))
+    filters.append(None)  # the idle partner of an odd last channel
+    pair_coef = [pair_coefficients(filters[2 * p], filters[2 * p + 1]) for p in range(n_pairs)]
 
     force_base = _ACC_HEADER
     signal_base = force_base + FORCE_SLOTS * len(forces)
-    state_base = signal_base + SIGNAL_SLOTS * len(signals)
-    state_base += state_base % 2
-    lay = np.zeros(LAY_HEADER + LAY_PER_SIGNAL * len(signals), dtype=np.int64)
+    state_base = signal_base + PAIR_SLOTS * n_pairs
+    state_base += -state_base % PAIR_STATES
+    lay = np.zeros(LAY_HEADER + LAY_PER_PAIR * n_pairs, dtype=np.int64)
     lay[LAY_N_FORCE] = len(forces)
     lay[LAY_N_SIGNAL] = len(signals)
     lay[LAY_FORCE_BASE] = force_base
     lay[LAY_SIGNAL_BASE] = signal_base
-    state_section = state_base // 2
-    for i, (key, n_sec) in enumerate(per_signal):
-        h = LAY_HEADER + LAY_PER_SIGNAL * i
-        if key is not None:
-            lay[h] = first_section[key]
-            lay[h + 1] = state_section
-            lay[h + 2] = n_sec
+    coef_section = 0
+    state_section = state_base // PAIR_STATES
+    for p, c in enumerate(pair_coef):
+        h = LAY_HEADER + LAY_PER_PAIR * p
+        n_sec = c.size // PAIR_COEFS
+        if n_sec:
+            lay[h], lay[h + 1], lay[h + 2] = coef_section, state_section, n_sec
+            coef_section += n_sec
             state_section += n_sec
-    coef = np.concatenate(coef_parts) if coef_parts else np.zeros(5)
+    coef = np.concatenate(pair_coef) if coef_section else np.zeros(PAIR_COEFS)
     lay.setflags(write=False)
     coef.setflags(write=False)
     return StreamLayout(forces=tuple(forces), signals=tuple(signals), sample_rate_hz=fs,
-                        lay=lay, coef=coef, size=2 * state_section)
+                        lay=lay, coef=coef, size=PAIR_STATES * state_section)
 
 
 @dataclass(frozen=True)
@@ -313,8 +370,8 @@ def statistics(layout: StreamLayout, acc: np.ndarray) -> tuple[dict[str, ForceSt
     acc = acc.tolist()  # Python floats: element access without numpy scalars
     n = acc[ACC_COUNT]
 
-    def total(b: int, q: int, t: int) -> float:
-        return (acc[b + t] - acc[b + t + 1]) + acc[b + q]
+    def total(b: int, q: int, t: int, stride: int = 1) -> float:
+        return (acc[b + stride * t] - acc[b + stride * (t + 1)]) + acc[b + stride * q]
 
     fb = int(layout.lay[LAY_FORCE_BASE])
     sb = int(layout.lay[LAY_SIGNAL_BASE])
@@ -338,17 +395,17 @@ def statistics(layout: StreamLayout, acc: np.ndarray) -> tuple[dict[str, ForceSt
         )
     signals = {}
     for i, (name, weighting) in enumerate(layout.signals):
-        b = sb + SIGNAL_SLOTS * i
+        b = sb + PAIR_SLOTS * (i // 2) + i % 2  # its lane's slots: every second float
         if n <= 0.0:
             signals[name] = SignalStats(nan, nan, nan)
             continue
-        rms = math.sqrt(total(b, S_QX2, S_X2) / n)
+        rms = math.sqrt(total(b, S_QX2, S_X2, 2) / n)
         if weighting is None:
             signals[name] = SignalStats(rms, nan, nan)
         else:
             signals[name] = SignalStats(
-                rms, math.sqrt(total(b, S_QY2, S_Y2) / n),
-                (total(b, S_QY4, S_Y4) / layout.sample_rate_hz) ** 0.25)
+                rms, math.sqrt(total(b, S_QY2, S_Y2, 2) / n),
+                (total(b, S_QY4, S_Y4, 2) / layout.sample_rate_hz) ** 0.25)
     return forces, signals
 
 

@@ -16,9 +16,11 @@ from truckride_sweep.core.pointers import data_pointer, keep_alive, pointer_offs
 from truckride_sweep.measures.stream import (
     LAY_N_FORCE,
     LAY_N_SIGNAL,
+    stream_close,
     stream_count,
     stream_force,
-    stream_signal,
+    stream_patch,
+    stream_signal_pair,
 )
 from truckride_sweep.model.contact import footprint_force, point_force
 from truckride_sweep.model.excitations import AX_OMEGA, axle_excitations
@@ -693,26 +695,40 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 recording = True
                 to_record = record_every
             to_record -= 1
-        for i in range(n_signal):
-            x = 0.0
+        for p in range((n_signal + 1) // 2):
+            # Signals two by two (`stream_signal_pair`); an odd last one's partner gets 0.
+            i = 2 * p
+            xa = 0.0
             for m in range(msp[i], msp[i + 1]):
-                x += mvp[m] * dy[n_q + mjp[m]]
-            wy = stream_signal(sa, sl, sc, i, x, in_window)
+                xa += mvp[m] * dy[n_q + mjp[m]]
+            xb = 0.0
+            if i + 1 < n_signal:
+                for m in range(msp[i + 1], msp[i + 2]):
+                    xb += mvp[m] * dy[n_q + mjp[m]]
+            wa, wb = stream_signal_pair(sa, sl, sc, p, xa, xb, in_window)
             if recording:
-                rec[w0 + i, i_rec] = wy
+                rec[w0 + i, i_rec] = wa
+                if i + 1 < n_signal:
+                    rec[w0 + i + 1, i_rec] = wb
         if n_force > 0:
+            # A point tire has no patch (its length is 0): its stream skips it.
+            patch = tire_model == TIRE_FOOTPRINT
             for s in range(n_ts):
-                stream_force(sa, sl, s, force[s], 2.0 * trfp[TR_WIDTH_F * s + TS_R] * sin_a[s],
-                             in_window)
+                stream_force(sa, sl, s, force[s], in_window)
+                if patch:
+                    stream_patch(sa, sl, s, 2.0 * trfp[TR_WIDTH_F * s + TS_R] * sin_a[s],
+                                 in_window)
             for g in range(n_grp):
                 fg = 0.0
                 pg = 0.0
                 for s in range(gp[2 * g], gp[2 * g] + gp[2 * g + 1]):
                     fg += force[s]
                     pg += trfp[TR_WIDTH_F * s + TS_R] * sin_a[s]
-                # The patch of a summed channel: the mean of its sets' (2 R sin(alpha)).
-                stream_force(sa, sl, n_ts + g, fg, 2.0 * pg / gp[2 * g + 1], in_window)
-        stream_count(sa, sl, in_window)
+                stream_force(sa, sl, n_ts + g, fg, in_window)
+                if patch:
+                    # The patch of a summed channel: the mean of its sets' (2 R sin(alpha)).
+                    stream_patch(sa, sl, n_ts + g, 2.0 * pg / gp[2 * g + 1], in_window)
+        stream_count(sa, sl, step, window_start)
         if recording:
             rec[0, i_rec] = t
             for s in range(n_ts):
@@ -743,4 +759,6 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     # would free them right after taking the pointers (`keep_alive`).
     keep_alive((y, yt, dy, ysum, force, centre, sin_a, defl, pres, cw, sw, cwm, swm, ch, sh,
                 u0, dr0, um, drm, er_i, er_f, tr_i, tr_f, mix_j, mix_v, mix_s))
+    # A finished run streamed steps 0 .. n_steps; a stopped one those before its last step.
+    stream_close(sa, step + 1 if status == STATUS_OK else step, window_start)
     return rec, status, step, index, value

@@ -819,7 +819,7 @@ def kernel_call(vehicle: Vehicle, road_z: np.ndarray, spacing_m: float, aux: np.
     ``stream=False`` a layout without channels, the bare kernel), starting at rest."""
     model, tables, layout, mix, refs, lim_force, lim_defl, y0 = _call_parts(
         vehicle, 1.0 / span.dt_s, driver_offset_m, below_minimum_rate, driver_height_m, stream)
-    acc = layout.new_accumulator(refs)
+    acc = layout.new_accumulator(refs, patch=tire_model == "footprint")
     args = (road_z, spacing_m, aux, tables.n_dof, *tables.arrays(), ax_f, span.speed_ms,
             span.x0_m, span.dt_s, span.n_steps, record_every, kernel.TIRE_MODELS[tire_model],
             y0, lim_force, lim_defl, tables.groups, acc, layout.lay, layout.coef, mix,

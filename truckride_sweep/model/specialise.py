@@ -33,7 +33,7 @@ import numba
 import numpy as np
 from filelock import FileLock
 
-from truckride_sweep.core import pointers
+from truckride_sweep.core import lanes, pointers
 from truckride_sweep.core.atomic import atomic_write
 from truckride_sweep.core.errors import InputError
 from truckride_sweep.measures import filters, stream
@@ -116,7 +116,7 @@ def _code_stamp() -> str:
     included: a change to any of them gives new module names, so a stale compiled kernel is
     never loaded (numba's own cache checks only the generated file's time stamp)."""
     h = hashlib.sha256(str(_GENERATOR_VERSION).encode())
-    for mod in (kernel, contact, stream, filters, excitations, pointers,
+    for mod in (kernel, contact, stream, filters, excitations, pointers, lanes,
                 sys.modules[__name__]):
         h.update(Path(mod.__file__).read_bytes())
     return h.hexdigest()[:16]
@@ -254,36 +254,46 @@ def _stream_pattern(n_q: int, lay_b: bytes, mix_b: bytes, groups_b: bytes) -> tu
 #: The streaming block of `kernel.integrate` (its loops over the signal and force channels),
 #: which the specialised kernel replaces by the same sums and calls per channel with constant
 #: indices and the layout as a constant (`_stream_source`).
-_STREAM_BLOCK_START = "        for i in range(n_signal):\n"
-_STREAM_BLOCK_END = "        stream_count(sa, sl, in_window)\n"
+_STREAM_BLOCK_START = "        for p in range((n_signal + 1) // 2):\n"
+_STREAM_BLOCK_END = "        stream_count(sa, sl, step, window_start)\n"
 
 
 def _stream_source(structure: tuple) -> str:
     """The streaming block of one structure: `kernel.integrate`'s, channel by channel, the
     stream functions reading the layout ``LAY`` (a module constant) instead of ``lay``."""
-    n_q, _, _, _, _, sets, _, _, (lay, pattern, groups) = structure
+    n_q, _, _, tire_model, _, sets, _, _, (lay, pattern, groups) = structure
     n_ts = len(sets)
     k = kernel
+    n_signal = len(pattern)
+    rows = [*pattern, ()]  # the idle partner of an odd last signal sums nothing
+    first = np.cumsum([0, *(len(cols) for cols in rows)])  # row starts in the list ``mvp``
     out = []
-    m = 0  # position in the kernel's list of nonzero mix entries (``mvp``), row by row
-    for i, cols in enumerate(pattern):
-        out.append("x = 0.0")
-        for j in cols:
-            out.append(f"x += mvp[{m}] * dy[{n_q + j}]")
-            m += 1
-        out += [f"wy = stream_signal(sa, LAY, sc, {i}, x, in_window)",
-                "if recording:", f"    rec[w0 + {i}, i_rec] = wy"]
+    for p in range((n_signal + 1) // 2):
+        for lane, i in (("xa", 2 * p), ("xb", 2 * p + 1)):
+            out.append(f"{lane} = 0.0")
+            out += [f"{lane} += mvp[{first[i] + m}] * dy[{n_q + j}]"
+                    for m, j in enumerate(rows[i])]
+        out += [f"wa, wb = stream_signal_pair(sa, LAY, sc, {p}, xa, xb, in_window)",
+                "if recording:", f"    rec[w0 + {2 * p}, i_rec] = wa"]
+        if 2 * p + 1 < n_signal:
+            out.append(f"    rec[w0 + {2 * p + 1}, i_rec] = wb")
+    patch = tire_model == k.TIRE_FOOTPRINT
     if lay[k.LAY_N_FORCE] > 0:
         for t in range(n_ts):
-            out.append(f"stream_force(sa, LAY, {t}, force[{t}], "
-                       f"2.0 * trfp[{k.TR_WIDTH_F * t + k.TS_R}] * sin_a[{t}], in_window)")
-        for g, (first, count) in enumerate(groups):
-            out += ["fg = 0.0", "pg = 0.0"]
-            for t in range(first, first + count):
-                out += [f"fg += force[{t}]",
-                        f"pg += trfp[{k.TR_WIDTH_F * t + k.TS_R}] * sin_a[{t}]"]
-            out.append(f"stream_force(sa, LAY, {n_ts + g}, fg, 2.0 * pg / {count}, in_window)")
-    out.append("stream_count(sa, LAY, in_window)")
+            out.append(f"stream_force(sa, LAY, {t}, force[{t}], in_window)")
+            if patch:
+                out.append(f"stream_patch(sa, LAY, {t}, "
+                           f"2.0 * trfp[{k.TR_WIDTH_F * t + k.TS_R}] * sin_a[{t}], in_window)")
+        for g, (first_set, count) in enumerate(groups):
+            out += ["fg = 0.0", "pg = 0.0"] if patch else ["fg = 0.0"]
+            for t in range(first_set, first_set + count):
+                out.append(f"fg += force[{t}]")
+                if patch:
+                    out.append(f"pg += trfp[{k.TR_WIDTH_F * t + k.TS_R}] * sin_a[{t}]")
+            out.append(f"stream_force(sa, LAY, {n_ts + g}, fg, in_window)")
+            if patch:
+                out.append(f"stream_patch(sa, LAY, {n_ts + g}, 2.0 * pg / {count}, in_window)")
+    out.append("stream_count(sa, LAY, step, window_start)")
     return "".join(f"        {line}\n" for line in out)
 
 

@@ -1,0 +1,79 @@
+"""Two-lane float64 vectors for numba intrinsics: the LLVM pieces (load, store, pack, unpack,
+fused multiply-add of ``<2 x double>``) with which `measures.filters` and `measures.stream`
+advance two channels with one instruction each.
+
+Why: numba's LLVM does not vectorise two channels advanced in lock step (they sit behind raw
+pointers it cannot prove apart), so the time loop ran the ISO 2631 filters and the signal sums
+one scalar at a time. Two lanes are SSE2 on x86-64 (NEON on arm64), present on every machine
+numba supports. Used only inside ``codegen`` functions of `numba.extending.intrinsic`.
+"""
+
+from __future__ import annotations
+
+from llvmlite import ir
+from numba.core import cgutils, types
+
+__all__ = ["F64", "PAIR", "accepts", "data_address", "fma", "index_i64", "lane", "load_pair",
+           "pack", "store_pair"]
+
+F64 = ir.DoubleType()
+#: The LLVM type of two float64 lanes.
+PAIR = ir.VectorType(F64, 2)
+_I32 = ir.IntType(32)
+_I64 = ir.IntType(64)
+
+
+def data_address(context, builder, ty, value):
+    """The float64* of an intrinsic argument of numba type `ty`: a C-contiguous float64 array
+    or a `core.pointers.data_pointer` of one; None for any other type (the intrinsic then
+    refuses its arguments)."""
+    if isinstance(ty, types.CPointer) and ty.dtype == types.float64:
+        return value
+    if isinstance(ty, types.Array) and ty.dtype == types.float64:
+        return context.make_array(ty)(context, builder, value).data
+    return None
+
+
+def accepts(ty) -> bool:
+    """Whether `data_address` takes an argument of numba type `ty`."""
+    return (isinstance(ty, (types.CPointer, types.Array)) and ty.dtype == types.float64
+            and (not isinstance(ty, types.Array) or ty.layout == "C"))
+
+
+def _address(builder, base, index, k: int):
+    at = builder.add(index, ir.Constant(_I64, k)) if k else index
+    return builder.bitcast(builder.gep(base, [at]), PAIR.as_pointer())
+
+
+def load_pair(builder, base, index, k: int = 0):
+    """The two float64 at ``base[index + k]`` and ``base[index + k + 1]`` (index: i64)."""
+    return builder.load(_address(builder, base, index, k), align=8)
+
+
+def store_pair(builder, value, base, index, k: int = 0):
+    """Store two lanes at ``base[index + k]``, ``base[index + k + 1]``."""
+    builder.store(value, _address(builder, base, index, k), align=8)
+
+
+def pack(builder, a, b):
+    """The pair (a, b) of two float64 scalars."""
+    v = builder.insert_element(ir.Constant(PAIR, ir.Undefined), a, ir.Constant(_I32, 0))
+    return builder.insert_element(v, b, ir.Constant(_I32, 1))
+
+
+def lane(builder, v, k: int):
+    """Lane `k` (0 or 1) of a pair, a float64 scalar."""
+    return builder.extract_element(v, ir.Constant(_I32, k))
+
+
+def fma(builder, a, b, c):
+    """a * b + c per lane, rounded once (``llvm.fma``): the same on every machine, whatever
+    the compiler's contraction of the surrounding code."""
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(PAIR, [PAIR] * 3),
+                                        "llvm.fma.v2f64")
+    return builder.call(fn, [a, b, c])
+
+
+def index_i64(context, builder, value, ty):
+    """An integer intrinsic argument as the i64 an address takes."""
+    return context.cast(builder, value, ty, types.intp)
