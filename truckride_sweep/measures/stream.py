@@ -311,6 +311,8 @@ def stream_layout(forces: tuple[str, ...], signals: tuple[tuple[str, str | None]
 
     force_base = _ACC_HEADER
     signal_base = force_base + FORCE_SLOTS * len(forces)
+    # Pairs 16-byte aligned (numpy aligns an array's start so): no load spans two cache lines.
+    signal_base += signal_base % 2
     state_base = signal_base + PAIR_SLOTS * n_pairs
     state_base += -state_base % PAIR_STATES
     lay = np.zeros(LAY_HEADER + LAY_PER_PAIR * n_pairs, dtype=np.int64)
