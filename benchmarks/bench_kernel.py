@@ -125,34 +125,44 @@ def kernel_args(road, tire_model: str, duration_s: float, stream: str = "measure
     return call.args, span
 
 
-def kernel_cost(road, tire_model: str, duration_s: float, repeats: int,
-                vehicle: str = "thesis-truck") -> dict[str, dict]:
-    """CPU time of one job's kernel call for each stream of `STREAMS`, run in turn
-    `repeats` times: per stream the best time and, against the bare kernel run just before
-    and after it, the median ratio (robust to the load of a shared machine)."""
-    from truckride_sweep.model import kernel
-
-    calls, fresh = {}, {}
-    for name in STREAMS:
-        args, span = kernel_args(road, tire_model, duration_s, name, vehicle=vehicle)
-        calls[name], fresh[name] = args, args[ACC_ARG].copy()
-        kernel.integrate(*args)
+def paired_times(calls: dict, base: str, repeats: int) -> tuple[dict, dict]:
+    """CPU time of each call of `calls` (name -> (kernel, args)), run in turn `repeats` times:
+    the best time of each and, for every call but `base`, its ratios to the mean of the `base`
+    call run just before and after it (robust to the load of a shared machine)."""
+    fresh = {name: args[ACC_ARG].copy() for name, (_, args) in calls.items()}
 
     def timed(name: str) -> float:
-        return cpu_s(kernel.integrate, calls[name], fresh[name])
+        fn, args = calls[name]
+        return cpu_s(fn, args, fresh[name])
 
-    best = {name: float("inf") for name in STREAMS}
-    ratios: dict[str, list[float]] = {name: [] for name in STREAMS[1:]}
-    before = timed("bare")
+    others = [name for name in calls if name != base]
+    best = dict.fromkeys(calls, float("inf"))
+    ratios: dict[str, list[float]] = {name: [] for name in others}
+    before = timed(base)
     for _ in range(repeats):
-        times = {name: timed(name) for name in STREAMS[1:]}
-        after = timed("bare")
-        times["bare"] = after
+        times = {name: timed(name) for name in others}
+        after = timed(base)
+        times[base] = after
         for name, t in times.items():
             best[name] = min(best[name], t)
-        for name in STREAMS[1:]:
+        for name in others:
             ratios[name].append(times[name] / (0.5 * (before + after)))
         before = after
+    return best, ratios
+
+
+def kernel_cost(road, tire_model: str, duration_s: float, repeats: int,
+                vehicle: str = "thesis-truck") -> dict[str, dict]:
+    """CPU time of one job's kernel call for each stream of `STREAMS` (`paired_times`): per
+    stream the best time and the median ratio to the bare kernel run around it."""
+    from truckride_sweep.model import kernel
+
+    calls = {}
+    for name in STREAMS:
+        args, span = kernel_args(road, tire_model, duration_s, name, vehicle=vehicle)
+        calls[name] = (kernel.integrate, args)
+        kernel.integrate(*args)
+    best, ratios = paired_times(calls, "bare", repeats)
     out = {}
     for name in STREAMS:
         us_per_step = best[name] / span.n_steps * 1e6
@@ -167,6 +177,17 @@ def kernel_cost(road, tire_model: str, duration_s: float, repeats: int,
             out[name]["overhead_vs_bare_median"] = float(np.median(ratios[name]) - 1.0)
             out[name]["overhead_vs_bare_of_best"] = best[name] / best["bare"] - 1.0
     return out
+
+
+def specialised_measures_cost(bare_args, measures_args, repeats: int) -> float:
+    """Median cost of the streamed measures on the specialised kernels: the kernel of the
+    measures call against the bare call's, timed in turn (`paired_times`); both compiled."""
+    from truckride_sweep.model import specialise
+
+    calls = {name: (specialise.specialised_integrate(specialise.structure_of_call(a)), a)
+             for name, a in (("bare", bare_args), ("measures", measures_args))}
+    _, ratios = paired_times(calls, "bare", repeats)
+    return float(np.median(ratios["measures"]) - 1.0)
 
 
 #: Per-step targets of issues 14 and 15 on the reference machine (us, foot-print tires): the
@@ -335,6 +356,11 @@ def against_release(fig: dict, road, duration: float, repeats_kernel: int,
             special["3d_footprint_driver"] = roll_args("3d", "footprint", duration, "thesis-truck")
         fig["specialised"] = {name: specialised_cost(a, sp, repeats_kernel)
                               for name, (a, sp) in special.items()}
+        fig["specialised_measures_cost"] = {
+            kind: specialised_measures_cost(special[f"thesis_{kind}_bare"][0],
+                                            special[f"thesis_{kind}_measures"][0],
+                                            repeats_kernel)
+            for kind in ("footprint", "point")}
         from truckride_sweep.model import kernel as general_kernel
         from truckride_sweep.model import specialise
 
@@ -447,7 +473,8 @@ def main(argv: list[str] | None = None) -> dict:
     for kind in ("footprint", "point"):
         b, m = sp[f"thesis_{kind}_bare"], sp[f"thesis_{kind}_measures"]
         rows.append((f"  measures: cost vs bare, {kind}",
-                     f"{m['us_per_step'] / b['us_per_step'] - 1.0:+.1%}", "best of each"))
+                     f"{fig['specialised_measures_cost'][kind]:+.1%}",
+                     f"  median; best of each {m['us_per_step'] / b['us_per_step'] - 1.0:+.1%}"))
     # the specialised kernels against the targets: in the paired rows below
     pr = fig["paired_release"]
     if "unavailable" not in pr:

@@ -256,7 +256,9 @@ def main(argv: list[str] | None = None) -> dict:
                 v[key]["efficiency_vs_kernel"] = v[key]["jobs_per_s"] / (n * kernel_rate)
                 v[key]["efficiency_vs_kernel_with_measures"] = (
                     v[key]["jobs_per_s"] / (n * stream_rate))
-            rounds, per_round = (2, 10) if ns.quick else (4, 60)
+            # 150 jobs a worker per round: a run's fixed cost (about 0.05 s) weighs 2-3 % of
+            # a round's sweep, as in a sweep of a few hundred jobs (at 60 it weighed 6 %)
+            rounds, per_round = (2, 10) if ns.quick else (4, 150)
             v["paired"] = [paired_efficiency(w, per_round, rounds, duration, tmp, variant)
                            for w in (1, 2)]
         fig["memory"] = [peak_memory(n, tmp) for n in ((300, 3000) if ns.quick

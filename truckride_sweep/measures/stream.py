@@ -245,7 +245,8 @@ class StreamLayout:
     lay : ndarray
         int64 layout vector (read-only) the helpers take.
     coef : ndarray
-        float64 filter coefficients of every weighting used (read-only).
+        float64 filter coefficients of every signal pair, the two channels' sections
+        interleaved (`filters.pair_coefficients`; read-only).
     size : int
         Length of an accumulator array.
     """
