@@ -18,6 +18,7 @@ from scipy import signal as sps
 from truckride_sweep.core import lanes
 from truckride_sweep.core.checks import check_number, check_signal
 from truckride_sweep.core.errors import InputError
+from truckride_sweep.core.jitcache import refresh_cache_of
 from truckride_sweep.measures.weightings import (
     WEIGHTINGS,
     WeightingParameters,
@@ -335,3 +336,7 @@ def weight_causal(name: str, signal, sample_rate_hz: float) -> np.ndarray:
     sos = weighting_sos(name, sample_rate_hz)
     # sosfilt's Cython layer wants writable coefficients; the cached array is read-only.
     return sps.sosfilt(np.array(sos), check_signal(signal, "signal"))
+
+
+# Before any cached function of this folder is loaded (core/jitcache.py says why).
+refresh_cache_of(sos_pair_step_at)

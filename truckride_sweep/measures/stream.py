@@ -17,6 +17,7 @@ from numba.core import types
 from numba.extending import intrinsic
 
 from truckride_sweep.core import lanes
+from truckride_sweep.core.jitcache import refresh_cache_of
 from truckride_sweep.core.pointers import data_pointer
 from truckride_sweep.measures.filters import (
     PAIR_COEFS,
@@ -438,3 +439,7 @@ def replay(layout: StreamLayout, acc: np.ndarray, forces: np.ndarray, patches: n
             np.ascontiguousarray(patches, dtype=np.float64),
             np.ascontiguousarray(signals, dtype=np.float64), int(window_start), weighted)
     return weighted
+
+
+# Before any cached function of this folder is loaded (core/jitcache.py says why).
+refresh_cache_of(_fold)

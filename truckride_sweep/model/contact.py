@@ -16,6 +16,7 @@ from scipy.ndimage import maximum_filter1d
 
 from truckride_sweep.core.checks import check_number, check_signal
 from truckride_sweep.core.errors import InputError
+from truckride_sweep.core.jitcache import refresh_cache_of
 from truckride_sweep.core.pointers import data_pointer
 
 #: Contact cases reported by `footprint_contact` (docs/model.md section 3.2).
@@ -384,3 +385,7 @@ def footprint_force_call(road_z, n, dx, aux, xc, zc, r, inv_2r, inv_06r, k_radia
     options, so that its results are the inlined search's."""
     return footprint_force(road_z, n, dx, aux, xc, zc, r, inv_2r, inv_06r, k_radial, c_tire,
                            speed_ms, zu_dot)
+
+
+# Before any cached function of this folder is loaded (core/jitcache.py says why).
+refresh_cache_of(footprint_force_call)

@@ -16,6 +16,7 @@ from numba import njit
 
 from truckride_sweep.core.checks import check_number
 from truckride_sweep.core.errors import InputError
+from truckride_sweep.core.jitcache import refresh_cache_of
 
 #: The two-axle names (front ``_f`` = axle 1, rear ``_r`` = axle 2), kept as aliases.
 UNBALANCE = ("me_f_kgm", "me_r_kgm")
@@ -362,3 +363,7 @@ def axle_excitations(cw, sw, ax, n_axles, u_out, dr_out):
         u_out[k] = ax[b + AX_ME_W2] * (s * ax[b + AX_COS_PHI] - c * ax[b + AX_SIN_PHI])
         dr_out[k] = runout(c, s, ax[b + AX_DR], ax[b + AX_R], ax[b + AX_COS_2PHR],
                            ax[b + AX_SIN_2PHR])
+
+
+# Before any cached function of this folder is loaded (core/jitcache.py says why).
+refresh_cache_of(axle_excitations)

@@ -12,6 +12,7 @@ import math
 import numpy as np
 from numba import njit
 
+from truckride_sweep.core.jitcache import refresh_cache_of
 from truckride_sweep.core.pointers import data_pointer, keep_alive, pointer_offset
 from truckride_sweep.measures.stream import (
     LAY_N_FORCE,
@@ -762,3 +763,7 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     # A finished run streamed steps 0 .. n_steps; a stopped one those before its last step.
     stream_close(sa, step + 1 if status == STATUS_OK else step, window_start)
     return rec, status, step, index, value
+
+
+# Before any cached function of this folder is loaded (core/jitcache.py says why).
+refresh_cache_of(integrate)

@@ -18,6 +18,7 @@ import pandas as pd
 from truckride_sweep.core.atomic import write_figure
 from truckride_sweep.core.checks import check_number
 from truckride_sweep.core.errors import InputError
+from truckride_sweep.core.jitcache import refresh_cache_of
 from truckride_sweep.roads.profile import RoadProfile, as_profile
 
 #: Sample spacing of the thesis's roughness index, eq. 3.1 (m).
@@ -144,6 +145,7 @@ try:  # the kernel is tiny; numba makes a 15 000-step profile take microseconds
     import numba
 
     _iri_kernel = numba.njit(cache=True)(_iri_kernel_py)
+    refresh_cache_of(_iri_kernel)  # before it is loaded (core/jitcache.py says why)
 except ImportError:  # pragma: no cover
     _iri_kernel = _iri_kernel_py
 
