@@ -105,8 +105,8 @@ def test_streamed_measures_equal_recorded_statistics(tire, road, speed, exc, dri
 def test_kernel_records_its_filters_outputs():
     """The weighted channels the kernel records are its filters' outputs at every step: equal
     to sosfilt of the recorded unweighted channels from t = 0 to 1e-11 of their peak (the
-    kernel contracts multiply-adds, sosfilt does not; the 0.4 Hz high pass remembers the
-    rounding for ~500 samples; measured 1.0e-12)."""
+    kernel rounds each section as fused multiply-adds, sosfilt does not; the 0.4 Hz high pass
+    remembers the rounding for ~500 samples; measured 0.5-0.9e-12)."""
     res = simulate(TRUCK, "medium", speed_kmh=80, duration_s=5.0, driver_offset_m=3.0)
     fs = res.sample_rate_hz
     for got, x, w in ((res.acc_bounce_wk_ms2, res.acc_bounce_ms2, "Wk"),

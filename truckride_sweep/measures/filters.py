@@ -1,7 +1,8 @@
 """ISO 2631-1 weightings as causal digital filters (docs/model.md section 7): second-order
 sections designed for a sampling rate (matched z transform plus a closed-form least-squares
 correction), the lowest rate each weighting supports, the per-sample numba update the kernel
-runs, and `weight_causal` for a whole record.
+runs (two filters at a time, on the lanes of one vector instruction), and `weight_causal` for a
+whole record.
 """
 
 from __future__ import annotations
