@@ -235,7 +235,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     duration = 30.0
     # Sweeps of 600 and 1,200 jobs (the users' sweeps have thousands): a run's fixed cost
-    # (lock, parts scan, plan, consolidation, about 0.08 s) weighs as in use, under 1 %.
+    # (lock, parts scan, plan, consolidation, about 0.05 s) weighs as in use, under 1 %.
     n1, n2 = (16, 32) if ns.quick else (600, 1200)
     fig: dict = {"benchmark": "sweep", "version": __version__, "host": platform.node(),
                  "cores": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),

@@ -42,15 +42,15 @@ def test_a_folder_without_a_stamp_is_refreshed_and_a_missing_one_left_alone(tmp_
 
 
 def test_the_stamp_covers_numba_sources_only(tmp_path):
-    """A tree with a numba module, a module using llvmlite and a plain one: changing either
-    of the first two changes the stamp, changing the plain one does not."""
+    """A tree with a numba module, a module using llvmlite and a plain one (naming numba in
+    a comment): changing either of the first two changes the stamp, the plain one not."""
     (tmp_path / "sub").mkdir()
     kernel = tmp_path / "sub" / "kernel.py"
     lanes = tmp_path / "lanes.py"
     plain = tmp_path / "plan.py"
     kernel.write_text("from numba import njit\n")
     lanes.write_text("from llvmlite import ir\n")
-    plain.write_text("import json\n")
+    plain.write_text("import json  # as loaded from numba's cache: words, not an import\n")
     assert jitcache.numba_sources(tmp_path) == sorted([kernel, lanes])
     stamps = [jitcache.sources_stamp.__wrapped__(tmp_path)]
     plain.write_text("import json  # edited\n")

@@ -16,6 +16,7 @@ behaviour in place.
 from __future__ import annotations
 
 import hashlib
+import re
 from functools import lru_cache
 from pathlib import Path
 
@@ -26,15 +27,15 @@ __all__ = ["STAMP_NAME", "numba_sources", "refresh", "refresh_cache_of", "source
 #: File in a numba cache folder holding the `sources_stamp` its compiled files were made from.
 STAMP_NAME = "truckride-sweep.sources"
 _PACKAGE = Path(__file__).resolve().parents[1]
-#: What marks a source file as numba code: an import of numba or of its code generator.
-_MARKERS = (b"from numba", b"import numba", b"from llvmlite", b"import llvmlite")
+#: What marks a source file as numba code: an import of numba or of its code generator (a
+#: statement, not the words in a comment).
+_IMPORTS = re.compile(rb"^\s*(from|import) (numba|llvmlite)\b", re.M)
 _refreshed: set[Path] = set()
 
 
 def numba_sources(package_dir: Path = _PACKAGE) -> list[Path]:
     """The package's Python files that contain numba code, sorted."""
-    return sorted(p for p in package_dir.rglob("*.py")
-                  if any(m in p.read_bytes() for m in _MARKERS))
+    return sorted(p for p in package_dir.rglob("*.py") if _IMPORTS.search(p.read_bytes()))
 
 
 @lru_cache(maxsize=8)

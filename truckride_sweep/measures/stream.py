@@ -32,6 +32,7 @@ __all__ = [
     "ForceStats",
     "SignalStats",
     "StreamLayout",
+    "n_pairs",
     "replay",
     "statistics",
     "stream_close",
@@ -81,7 +82,9 @@ FORCE_SLOTS = 20
 PAIR_SLOTS = 18
 
 
-def _n_pairs(n_signal: int) -> int:
+@njit(nogil=True, cache=True, inline="always")
+def n_pairs(n_signal):
+    """Signal pairs of `n_signal` channels (an odd last one has an idle partner)."""
     return (n_signal + 1) // 2
 
 
@@ -127,7 +130,7 @@ def _fold(acc, lay):
             _kahan_add(acc, b + t, b + t + 1, acc[b + q])
             acc[b + q] = 0.0
     sb = lay[LAY_SIGNAL_BASE]
-    for p in range((lay[LAY_N_SIGNAL] + 1) // 2):
+    for p in range(n_pairs(lay[LAY_N_SIGNAL])):
         for c in range(2):
             b = sb + PAIR_SLOTS * p + c
             for q, t in ((S_QX2, S_X2), (S_QY2, S_Y2), (S_QY4, S_Y4)):
@@ -215,9 +218,10 @@ def _replay(acc, lay, coef, forces, patches, signals, window_start, weighted):
     c = data_pointer(coef)
     n_force = lay[LAY_N_FORCE]
     n_signal = lay[LAY_N_SIGNAL]
-    for k in range(forces.shape[1] if n_force > 0 else signals.shape[1]):
+    n = forces.shape[1] if n_force > 0 else signals.shape[1]
+    for k in range(n):
         in_window = k >= window_start
-        for p in range((n_signal + 1) // 2):
+        for p in range(n_pairs(n_signal)):
             i = 2 * p
             xb = signals[i + 1, k] if i + 1 < n_signal else 0.0
             ya, yb = stream_signal_pair(a, ly, c, p, signals[i, k], xb, in_window)
@@ -228,7 +232,7 @@ def _replay(acc, lay, coef, forces, patches, signals, window_start, weighted):
             stream_force(a, ly, j, forces[j, k], in_window)
             stream_patch(a, ly, j, patches[j, k], in_window)
         stream_count(a, ly, k, window_start)
-    stream_close(a, forces.shape[1] if n_force > 0 else signals.shape[1], window_start)
+    stream_close(a, n, window_start)
 
 
 @dataclass(frozen=True)
@@ -307,17 +311,17 @@ def stream_layout(forces: tuple[str, ...], signals: tuple[tuple[str, str | None]
     filters = [None if weighting is None else weighting_coefficients(
         weighting_parameters(weighting).name, fs, below_minimum_rate=below_minimum_rate)
         for _name, weighting in signals]
-    n_pairs = _n_pairs(len(signals))
+    n_pair = n_pairs(len(signals))
     filters.append(None)  # the idle partner of an odd last channel
-    pair_coef = [pair_coefficients(filters[2 * p], filters[2 * p + 1]) for p in range(n_pairs)]
+    pair_coef = [pair_coefficients(filters[2 * p], filters[2 * p + 1]) for p in range(n_pair)]
 
     force_base = _ACC_HEADER
     signal_base = force_base + FORCE_SLOTS * len(forces)
     # Pairs 16-byte aligned (numpy aligns an array's start so): no load spans two cache lines.
     signal_base += signal_base % 2
-    state_base = signal_base + PAIR_SLOTS * n_pairs
+    state_base = signal_base + PAIR_SLOTS * n_pair
     state_base += -state_base % PAIR_STATES
-    lay = np.zeros(LAY_HEADER + LAY_PER_PAIR * n_pairs, dtype=np.int64)
+    lay = np.zeros(LAY_HEADER + LAY_PER_PAIR * n_pair, dtype=np.int64)
     lay[LAY_N_FORCE] = len(forces)
     lay[LAY_N_SIGNAL] = len(signals)
     lay[LAY_FORCE_BASE] = force_base

@@ -17,6 +17,7 @@ from truckride_sweep.core.pointers import data_pointer, keep_alive, pointer_offs
 from truckride_sweep.measures.stream import (
     LAY_N_FORCE,
     LAY_N_SIGNAL,
+    n_pairs,
     stream_close,
     stream_count,
     stream_force,
@@ -277,6 +278,16 @@ def _record_scatter(di, bv, kind, ci, cv, f, dy, n_q):
                 dy[di[m]] += bv[m] * f
 
 
+@njit(nogil=True, cache=True, inline="always")
+def _mix_sum(msp, mjp, mvp, dy, n_q, i):
+    """Signal `i` of the stream: its mix row's nonzero entries (positions ``msp[i]`` ..
+    ``msp[i + 1]`` of the lists ``mjp``, ``mvp``) times the accelerations ``dy[n_q + j]``."""
+    x = 0.0
+    for m in range(msp[i], msp[i + 1]):
+        x += mvp[m] * dy[n_q + mjp[m]]
+    return x
+
+
 #: Largest relative change of an air spring's compression ratio from the step's start for
 #: which `polytropic_power` uses its series (beyond it, the power function itself).
 POLY_SERIES_MAX = 1.0 / 64.0
@@ -488,6 +499,8 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     n_grp = groups.shape[0]
     n_signal = lay[LAY_N_SIGNAL]
     n_force = lay[LAY_N_FORCE]
+    # A point tire has no patch (its length is 0): its stream skips it.
+    patch = tire_model == TIRE_FOOTPRINT
     n_rec = n_steps // record_every + 1 if record_every > 0 else 0
     a0 = 1 + 2 * n_ts
     s0 = a0 + n_q
@@ -696,24 +709,17 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 recording = True
                 to_record = record_every
             to_record -= 1
-        for p in range((n_signal + 1) // 2):
+        for p in range(n_pairs(n_signal)):
             # Signals two by two (`stream_signal_pair`); an odd last one's partner gets 0.
             i = 2 * p
-            xa = 0.0
-            for m in range(msp[i], msp[i + 1]):
-                xa += mvp[m] * dy[n_q + mjp[m]]
-            xb = 0.0
-            if i + 1 < n_signal:
-                for m in range(msp[i + 1], msp[i + 2]):
-                    xb += mvp[m] * dy[n_q + mjp[m]]
+            xa = _mix_sum(msp, mjp, mvp, dy, n_q, i)
+            xb = _mix_sum(msp, mjp, mvp, dy, n_q, i + 1) if i + 1 < n_signal else 0.0
             wa, wb = stream_signal_pair(sa, sl, sc, p, xa, xb, in_window)
             if recording:
                 rec[w0 + i, i_rec] = wa
                 if i + 1 < n_signal:
                     rec[w0 + i + 1, i_rec] = wb
         if n_force > 0:
-            # A point tire has no patch (its length is 0): its stream skips it.
-            patch = tire_model == TIRE_FOOTPRINT
             for s in range(n_ts):
                 stream_force(sa, sl, s, force[s], in_window)
                 if patch:
@@ -721,13 +727,14 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                                  in_window)
             for g in range(n_grp):
                 fg = 0.0
-                pg = 0.0
                 for s in range(gp[2 * g], gp[2 * g] + gp[2 * g + 1]):
                     fg += force[s]
-                    pg += trfp[TR_WIDTH_F * s + TS_R] * sin_a[s]
                 stream_force(sa, sl, n_ts + g, fg, in_window)
                 if patch:
                     # The patch of a summed channel: the mean of its sets' (2 R sin(alpha)).
+                    pg = 0.0
+                    for s in range(gp[2 * g], gp[2 * g] + gp[2 * g + 1]):
+                        pg += trfp[TR_WIDTH_F * s + TS_R] * sin_a[s]
                     stream_patch(sa, sl, n_ts + g, 2.0 * pg / gp[2 * g + 1], in_window)
         stream_count(sa, sl, step, window_start)
         if recording:

@@ -33,11 +33,10 @@ import numba
 import numpy as np
 from filelock import FileLock
 
-from truckride_sweep.core import lanes, pointers
 from truckride_sweep.core.atomic import atomic_write
 from truckride_sweep.core.errors import InputError
-from truckride_sweep.measures import filters, stream
-from truckride_sweep.model import contact, excitations, kernel
+from truckride_sweep.core.jitcache import sources_stamp
+from truckride_sweep.model import kernel
 from truckride_sweep.model.assembly import kernel_tables_of
 
 #: Environment variable naming the folder of the generated kernels (default: the user's
@@ -112,14 +111,12 @@ def structure_of(arrays: tuple[np.ndarray, ...], n_q: int, n_y: int, n_ax: int,
 
 @lru_cache(maxsize=1)
 def _code_stamp() -> str:
-    """Hash of the sources the generated kernel is made of, the jitted functions it inlines
-    included: a change to any of them gives new module names, so a stale compiled kernel is
-    never loaded (numba's own cache checks only the generated file's time stamp)."""
-    h = hashlib.sha256(str(_GENERATOR_VERSION).encode())
-    for mod in (kernel, contact, stream, filters, excitations, pointers, lanes,
-                sys.modules[__name__]):
-        h.update(Path(mod.__file__).read_bytes())
-    return h.hexdigest()[:16]
+    """Hash of the generator's version and of every numba source of the package
+    (`core.jitcache.sources_stamp`: this generator and the jitted functions the kernel
+    inlines among them): a change to any of them gives new module names, so a stale compiled
+    kernel is never loaded (numba's own cache checks only the generated file's time stamp)."""
+    key = f"{_GENERATOR_VERSION}:{sources_stamp()}"
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
 def _value(ref: str, pos: int, base: int) -> str:
@@ -254,7 +251,7 @@ def _stream_pattern(n_q: int, lay_b: bytes, mix_b: bytes, groups_b: bytes) -> tu
 #: The streaming block of `kernel.integrate` (its loops over the signal and force channels),
 #: which the specialised kernel replaces by the same sums and calls per channel with constant
 #: indices and the layout as a constant (`_stream_source`).
-_STREAM_BLOCK_START = "        for p in range((n_signal + 1) // 2):\n"
+_STREAM_BLOCK_START = "        for p in range(n_pairs(n_signal)):\n"
 _STREAM_BLOCK_END = "        stream_count(sa, sl, step, window_start)\n"
 
 
@@ -313,6 +310,8 @@ def integrate_source(structure: tuple) -> str:
         # read only by the streaming block, which is replaced
         "    n_force = lay[LAY_N_FORCE]\n": "",
         "    sl = data_pointer(lay)\n": "",
+        "    # A point tire has no patch (its length is 0): its stream skips it.\n"
+        "    patch = tire_model == TIRE_FOOTPRINT\n": "",
     }
     for old in (*fixed, _STREAM_BLOCK_START, _STREAM_BLOCK_END):
         if src.count(old) != 1:
