@@ -17,10 +17,13 @@ from killrun import clean_run, run_and_kill, spec_text
 from typer.testing import CliRunner
 
 from truckride_sweep.cli import app
+from truckride_sweep.core.errors import interruption
+from truckride_sweep.model import simulate as simulate_module
 from truckride_sweep.sweep import execute
-from truckride_sweep.sweep.interrupts import RunInterrupted, interruption
-from truckride_sweep.sweep.plan import PARAM_COLUMNS
+from truckride_sweep.sweep.interrupts import RunInterrupted
+from truckride_sweep.sweep.plan import make_plan
 from truckride_sweep.sweep.results import read_metrics, read_psd
+from truckride_sweep.sweep.spec import parse_spec
 from truckride_sweep.sweep.warmup import COMPILE_NOTICE
 
 #: 20 jobs of 2.5 s simulated at dt = 0.2 ms (some 0.05 s of work each, one per batch).
@@ -106,7 +109,8 @@ def test_sigint_in_process_with_worker_threads(tmp_path, clean):
 
 def test_systemerror_from_an_interrupt_is_not_a_job_failure(monkeypatch):
     """What numba's dispatcher raises when Ctrl-C lands in a compiled call: a SystemError
-    caused by KeyboardInterrupt. `run_job` re-raises the interrupt instead of recording it."""
+    caused by KeyboardInterrupt. `run_job` re-raises the interrupt instead of recording it
+    (the kernel replaced where `simulate` takes it, `specialise.integrate_of`)."""
     def interrupted_kernel(*args, **kwargs):
         try:
             raise KeyboardInterrupt
@@ -114,17 +118,18 @@ def test_systemerror_from_an_interrupt_is_not_a_job_failure(monkeypatch):
             raise SystemError("CPUDispatcher(<function integrate>) returned a result with an "
                               "exception set") from exc
 
-    monkeypatch.setattr(execute, "simulate", interrupted_kernel)
-    job = {"job_id": "x", "vehicle_preset": "thesis-truck", "road_sha256": "r",
-           **{k: None for k in PARAM_COLUMNS}}
+    monkeypatch.setattr(simulate_module, "integrate_of", lambda *a: interrupted_kernel)
+    plan = make_plan(parse_spec('name = "i"\n[grid]\nspeed_kmh = 80\nroad = "smooth"\n'
+                                '[simulation]\nduration_s = 1.0\nrun_in_s = 0.5\n'))
+    job = plan.job_dicts()[0]
     with pytest.raises(KeyboardInterrupt):
-        execute.run_job(job, {"r": None})
+        execute.run_job(job, plan.roads)
     assert isinstance(interruption(SystemError("x").with_traceback(None)), type(None))
     err = SystemError("y")
     err.__cause__ = RunInterrupted(signal.SIGTERM)
     assert isinstance(interruption(err), RunInterrupted)
     # an ordinary SystemError stays a job failure
-    monkeypatch.setattr(execute, "simulate",
-                        lambda *a, **k: (_ for _ in ()).throw(SystemError("bad")))
-    row, _ = execute.run_job(job, {"r": None})
+    monkeypatch.setattr(simulate_module, "integrate_of",
+                        lambda *a: lambda *b: (_ for _ in ()).throw(SystemError("bad")))
+    row, _ = execute.run_job(job, plan.roads)
     assert row["status"] == "failed" and row["error"] == "SystemError: bad"

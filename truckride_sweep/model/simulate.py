@@ -10,6 +10,7 @@ import inspect
 import math
 import threading
 import warnings
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from typing import Any
@@ -17,7 +18,7 @@ from typing import Any
 import numpy as np
 
 from truckride_sweep.core.checks import check_bool, check_choice, check_int, check_number
-from truckride_sweep.core.errors import InputError, SimulationError
+from truckride_sweep.core.errors import InputError, SimulationError, interruption
 from truckride_sweep.measures.filters import check_time_step
 from truckride_sweep.measures.metrics import (
     MIN_SAMPLES,
@@ -238,7 +239,7 @@ def prepared_tracks(road: RoadProfile, offsets_m: tuple[float, ...], taper_m: fl
     single-track road gives identical rows, with a warning (`RoadProfile.tracks_notice`)."""
     notice = road.tracks_notice()
     if notice is not None:
-        warnings.warn(notice, UserWarning, stacklevel=3)
+        warnings.warn(notice, UserWarning, stacklevel=4)  # the caller of simulate
     lines = [_prepared_road(road.elevation_at(y), road.spacing_m, taper_m, radius_m)
              for y in offsets_m]
     return (np.ascontiguousarray(np.stack([z for z, _ in lines])),
@@ -689,6 +690,95 @@ def simulate(
         The run left the physically possible states (`model.bounds`) or became non-finite; the
         message names the cause (RK4's instability, or the quantity that went out of bounds).
     """
+    return finish_run(prepare_run(
+        vehicle, road, speed_kmh=speed_kmh, dt_s=dt_s, duration_s=duration_s,
+        run_in_s=run_in_s, taper_m=taper_m, tire_model=tire_model, record_every=record_every,
+        x0_m=x0_m, driver_offset_m=driver_offset_m, record=record, plane=plane,
+        driver_height_m=driver_height_m, kernel_variant=kernel_variant, **excitations))
+
+
+def simulate_many(runs: Sequence[Mapping[str, Any]]) -> list[SimulationResult | Exception]:
+    """Simulate several runs, each given as the keyword arguments of `simulate` (``vehicle``
+    and ``road`` among them), and return, in their order, each run's `SimulationResult` or
+    the exception it raised (any `Exception`: the other runs go on; a Ctrl-C during a kernel,
+    which numba's dispatcher wraps in a `SystemError`, is raised as the KeyboardInterrupt).
+
+    The numbers are those of `simulate`, bit for bit (tests/test_simulate_many.py). The work
+    is done in three phases, each over all the runs: every run checked and its kernel's
+    arguments built (`prepare_run`), then the kernels called back to back, then the results
+    assembled (`finish_run`). One run at a time, the interpreter's code and data leave the
+    processor's caches during each kernel call, and the Python around a run costs twice as
+    much: 0.39-0.43 ms a run against 0.20-0.22 ms in phases, measured around the kernel calls
+    of a sweep's 13 ms jobs (benchmarks/bench_sweep.py's job). Memory is that of all the runs'
+    results at once: give few runs that record their channels.
+    """
+    prepared: list[PreparedRun | Exception] = []
+    for kwargs in runs:
+        try:
+            prepared.append(prepare_run(**kwargs))
+        except Exception as exc:  # noqa: BLE001 - returned in the run's place
+            prepared.append(exc)
+    raw = []
+    for p in prepared:
+        try:
+            raw.append(p if isinstance(p, Exception) else p.integrate(*p.call.args))
+        except Exception as exc:  # noqa: BLE001
+            if (stop := interruption(exc)) is not None:
+                raise stop from None  # Ctrl-C during a kernel stops them all
+            raw.append(exc)
+    out: list[SimulationResult | Exception] = []
+    for p, r in zip(prepared, raw, strict=True):
+        if isinstance(r, Exception):
+            out.append(r)
+            continue
+        try:
+            out.append(finish_run(p, r))
+        except Exception as exc:  # noqa: BLE001
+            out.append(exc)
+    return out
+
+
+@dataclass
+class PreparedRun:
+    """A checked run with its kernel's arguments (`prepare_run`), ready for its kernel
+    (``integrate(*call.args)``) and for `finish_run`."""
+
+    vehicle: Vehicle
+    span: RunSpan
+    call: KernelCall
+    integrate: Callable
+    params: dict[str, Any]
+    tire_model: str
+    record: bool
+
+
+def prepare_run(
+    vehicle: Vehicle | None = None,
+    road: Any = "smooth",
+    *,
+    speed_kmh: float,
+    dt_s: float = 1e-3,
+    duration_s: float | None = None,
+    run_in_s: float = 3.0,
+    taper_m: float = 20.0,
+    tire_model: str = "footprint",
+    record_every: int = 1,
+    x0_m: float | None = None,
+    driver_offset_m: float | None = None,
+    record: bool = True,
+    plane: str | None = None,
+    driver_height_m: float | None = None,
+    kernel_variant: str = "general",
+    **excitations: float,
+) -> PreparedRun:
+    """Check one run of `simulate` (the same parameters) and build its kernel's arguments,
+    without running it.
+
+    Raises
+    ------
+    InputError
+        Bad input.
+    """
     if vehicle is None:
         vehicle = get_preset("thesis-truck")
     if not isinstance(vehicle, Vehicle):
@@ -732,13 +822,6 @@ def simulate(
     call = kernel_call(vehicle, road_z, road.spacing_m, aux, span, ax_f, tire_model,
                        driver_offset_m, span.record_every if record else 0,
                        below_minimum_rate=coarse, driver_height_m=driver_height_m)
-    model, layout, acc = call.model, call.layout, call.acc
-    rec, status, step, index, value = integrate_of(vehicle, tire_model, kernel_variant,
-                                                        call.args)(*call.args)
-    if status != kernel.STATUS_OK:
-        raise SimulationError(stop_reason(
-            status, step, index, value, model=model, dt_s=span.dt_s, speed_ms=span.speed_ms,
-            x0_m=span.x0_m, tire_model=tire_model))
     two = vehicle.two_axle
     shown_exc = {}
     for name, v in exc.items():
@@ -766,6 +849,32 @@ def simulate(
     if is3d:
         params["driver_height_m"] = DRIVER_HEIGHT_M if driver_height_m is None else \
             driver_height_m
+    return PreparedRun(
+        vehicle=vehicle, span=span, call=call,
+        integrate=integrate_of(vehicle, tire_model, kernel_variant, call.args),
+        params=params, tire_model=tire_model, record=record)
+
+
+def finish_run(run: PreparedRun, raw: tuple | None = None) -> SimulationResult:
+    """The `SimulationResult` of a prepared run from its kernel's return value `raw` (the
+    kernel is called here when it is None).
+
+    Raises
+    ------
+    SimulationError
+        The run left the physically possible states or became non-finite (`simulate`).
+    """
+    if raw is None:
+        raw = run.integrate(*run.call.args)
+    rec, status, step, index, value = raw
+    vehicle, span, tire_model, record = run.vehicle, run.span, run.tire_model, run.record
+    model, layout, acc = run.call.model, run.call.layout, run.call.acc
+    if status != kernel.STATUS_OK:
+        raise SimulationError(stop_reason(
+            status, step, index, value, model=model, dt_s=span.dt_s, speed_ms=span.speed_ms,
+            x0_m=span.x0_m, tire_model=tire_model))
+    is3d = vehicle.plane == "3d"
+    two = vehicle.two_axle
     tables = kernel_tables_of(vehicle)
     rows = kernel.channel_layout(tables.n_dof, tables.n_states, len(model.tire_sets),
                                  len(layout.signals))
@@ -792,7 +901,7 @@ def simulate(
         window_start=metric_window(t, span.run_in_s).start if record else 0,
         vehicle=vehicle,
         model=model,
-        params=params,
+        params=run.params,
         streamed=streamed,
         recorded=record,
     )
@@ -930,7 +1039,7 @@ def _weighting_step_warning(dt_s: float) -> bool:
         check_time_step(TRUCK_WEIGHTINGS, dt_s)
     except InputError as exc:
         warnings.warn(f"{exc} The weighted measures of this run are those of filters designed "
-                      "below that rate.", UserWarning, stacklevel=3)
+                      "below that rate.", UserWarning, stacklevel=4)
         return True
     return False
 

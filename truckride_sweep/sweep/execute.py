@@ -27,7 +27,12 @@ import pyarrow.parquet as pq
 
 from truckride_sweep.core.atomic import atomic_write
 from truckride_sweep.core.checks import check_choice, check_int
-from truckride_sweep.core.errors import InputError, SimulationError, TruckrideError
+from truckride_sweep.core.errors import (
+    InputError,
+    SimulationError,
+    TruckrideError,
+    interruption,
+)
 from truckride_sweep.core.lock import LOCK_FILES, FolderLock
 from truckride_sweep.core.outdir import check_output_dir, os_error_cause, remove_created
 from truckride_sweep.measures.metrics import MEASURES, describe_measure, measure_names
@@ -37,7 +42,7 @@ from truckride_sweep.measures.spatial import (
     spatial_measure_names,
     spatial_measures_doc,
 )
-from truckride_sweep.model.simulate import simulate
+from truckride_sweep.model.simulate import simulate_many
 from truckride_sweep.model.specialise import is_compiled, structure_for
 from truckride_sweep.model.vehicle import load_vehicle
 from truckride_sweep.sweep.interrupts import (
@@ -46,7 +51,6 @@ from truckride_sweep.sweep.interrupts import (
     current_signal,
     deferred,
     ignore_sigint_in_worker,
-    interruption,
     signal_name,
     stop_on_signals,
     stop_requested,
@@ -142,57 +146,78 @@ def job_tables(
     psd_resolution_hz: float = 0.25, psd_max_frequency_hz: float | None = 50.0,
 ) -> tuple[dict[str, Any], pd.DataFrame | None, pd.DataFrame | None]:
     """Simulate one job: its results row, its PSDs if asked, and its forces along the road
-    when the job has a ``spatial_bin_m`` (`measures.spatial.job_spatial`, whose measures join
-    the row).
+    when the job has a ``spatial_bin_m`` (`batch_tables` of the one job)."""
+    return batch_tables([job], roads, psd=psd, psd_resolution_hz=psd_resolution_hz,
+                        psd_max_frequency_hz=psd_max_frequency_hz)[0]
 
-    The row holds ``job_id``, ``status`` (``"ok"`` or ``"failed"``), ``error`` (empty, or the
+
+def batch_tables(
+    jobs: list[dict[str, Any]], roads: dict[str, Any], *, psd: bool = False,
+    psd_resolution_hz: float = 0.25, psd_max_frequency_hz: float | None = 50.0,
+) -> list[tuple[dict[str, Any], pd.DataFrame | None, pd.DataFrame | None]]:
+    """Simulate jobs together (`simulate_many`): for each, its results row, its PSDs if
+    asked, and its forces along the road when the job has a ``spatial_bin_m``
+    (`measures.spatial.job_spatial`, whose measures join the row).
+
+    A row holds ``job_id``, ``status`` (``"ok"`` or ``"failed"``), ``error`` (empty, or the
     reason of the failure) and, for a successful job, every measure of
     `SimulationResult.measures` (and its PSDs, the driver's included when the job has a
     driver offset); `simulate` takes `plan.simulate_kwargs`. Without PSDs no channel is
     recorded (``record=False``): the measures are streamed, and memory does not grow with the
-    job's duration. A job that fails (an
-    `InputError`, a `SimulationError` or any unexpected exception, reported with its type) is
-    returned as failed instead of raising, so that the sweep goes on; an interrupt (also as
-    the `SystemError` numba makes of it, `interrupts.interruption`) is raised, never recorded.
-    Forces along the road need the recorded tire forces: such a job records its channels.
+    job's duration. A job that fails (an `InputError`, a `SimulationError` or any unexpected
+    exception, reported with its type) is returned as failed instead of raising, so that the
+    sweep goes on; an interrupt (also as the `SystemError` numba makes of it,
+    `core.errors.interruption`) is raised, never recorded. Forces along the road need the
+    recorded tire forces: such a job records its channels.
     """
-    bin_m = job.get("spatial_bin_m")
-    try:
-        result = simulate(
-            job_vehicle(job),
-            job_road(job, roads),
-            record=psd or bin_m is not None,
-            kernel_variant=job.get("kernel_variant", "general"),
-            **simulate_kwargs(job),
-        )
-        measures = result.measures()
-        psd_df = None
-        if psd:
-            psd_df = result.psd(resolution_hz=psd_resolution_hz,
-                                max_frequency_hz=psd_max_frequency_hz)
-        spatial_df = None
-        if bin_m is not None:
-            positions, forces, static, axles, wheels = result.wheel_tracks()
-            table, spatial_measures = job_spatial(positions, forces, static, float(bin_m),
-                                                  axles=axles, wheels=wheels)
-            measures.update(spatial_measures)
-            spatial_df = pd.DataFrame({"job_id": job["job_id"], **table})
-    except (InputError, SimulationError) as exc:
-        return {"job_id": job["job_id"], "status": "failed", "error": str(exc)}, None, None
-    except Exception as exc:  # noqa: BLE001 - a sweep must survive any single job
-        if (stop := interruption(exc)) is not None:
-            raise stop from None  # Ctrl-C inside the kernel is not a failure of the job
-        return (
-            {"job_id": job["job_id"], "status": "failed",
-             "error": f"{type(exc).__name__}: {exc}"},
-            None, None,
-        )
-    row = {"job_id": job["job_id"], "status": "ok", "error": ""}
-    row.update(measures)
-    if psd_df is not None:
+    runs: list[dict[str, Any] | Exception] = []
+    for job in jobs:
+        try:
+            runs.append({
+                "vehicle": job_vehicle(job), "road": job_road(job, roads),
+                "record": psd or job.get("spatial_bin_m") is not None,
+                "kernel_variant": job.get("kernel_variant", "general"),
+                **simulate_kwargs(job)})
+        except Exception as exc:  # noqa: BLE001 - a sweep must survive any single job
+            runs.append(exc)
+    results = iter(simulate_many([r for r in runs if not isinstance(r, Exception)]))
+    out = []
+    for job, run in zip(jobs, runs, strict=True):
+        result = run if isinstance(run, Exception) else next(results)
+        try:
+            if isinstance(result, Exception):
+                raise result
+            out.append(_job_outputs(job, result, psd, psd_resolution_hz,
+                                    psd_max_frequency_hz))
+        except (InputError, SimulationError) as exc:
+            out.append(({"job_id": job["job_id"], "status": "failed", "error": str(exc)},
+                        None, None))
+        except Exception as exc:  # noqa: BLE001 - a sweep must survive any single job
+            if (stop := interruption(exc)) is not None:
+                raise stop from None  # Ctrl-C inside the kernel is not a failure of the job
+            out.append(({"job_id": job["job_id"], "status": "failed",
+                         "error": f"{type(exc).__name__}: {exc}"}, None, None))
+    return out
+
+
+def _job_outputs(job: dict[str, Any], result, psd: bool, psd_resolution_hz: float,
+                 psd_max_frequency_hz: float | None):
+    """A successful simulation's row, PSD table and spatial table (`batch_tables`)."""
+    measures = result.measures()
+    psd_df = spatial_df = None
+    if psd:
+        psd_df = result.psd(resolution_hz=psd_resolution_hz,
+                            max_frequency_hz=psd_max_frequency_hz)
         psd_df = psd_df.loc[:, ["channel", "frequency_hz", "psd"]].copy()
         psd_df.insert(0, "job_id", job["job_id"])
-    return row, psd_df, spatial_df
+    if (bin_m := job.get("spatial_bin_m")) is not None:
+        positions, forces, static, axles, wheels = result.wheel_tracks()
+        table, spatial_measures = job_spatial(positions, forces, static, float(bin_m),
+                                              axles=axles, wheels=wheels)
+        measures.update(spatial_measures)
+        spatial_df = pd.DataFrame({"job_id": job["job_id"], **table})
+    return {"job_id": job["job_id"], "status": "ok", "error": "", **measures}, psd_df, \
+        spatial_df
 
 
 def job_road(job: dict[str, Any], roads: dict[str, Any]):
@@ -289,6 +314,31 @@ def _vehicle(preset: str, fields: tuple[tuple[str, float], ...], plane: str | No
     return v if plane is None else v.with_plane(plane)
 
 
+#: Most RK4 steps of the jobs a worker simulates together (`batch_tables`): about 0.1 s of
+#: kernel, so that a stop signal waits little, and recorded channels (PSD or spatial jobs)
+#: are held for a few jobs at once only.
+PHASE_STEPS = 250_000
+
+
+def phase_chunks(jobs: list[dict[str, Any]], max_steps: float = PHASE_STEPS):
+    """The jobs of a batch in consecutive groups of at most `max_steps` RK4 steps (a longer
+    job alone), in their order."""
+    chunk: list[dict[str, Any]] = []
+    steps = 0.0
+    for job in jobs:
+        try:
+            n = float(job.get("simulated_s") or 0.0) / float(job["dt_s"])
+        except (KeyError, TypeError, ValueError, ZeroDivisionError):
+            n = max_steps  # a job without a known length goes alone (it fails in its run)
+        if chunk and steps + n > max_steps:
+            yield chunk
+            chunk, steps = [], 0.0
+        chunk.append(job)
+        steps += n
+    if chunk:
+        yield chunk
+
+
 def run_batch(
     jobs: list[dict[str, Any]], roads: dict[str, Any], psd: tuple[float, float | None] | None,
     main_pid: int | None = None,
@@ -298,25 +348,28 @@ def run_batch(
 
     `psd` is None (no PSDs) or (resolution_hz, max_frequency_hz). `main_pid` is the pid of the
     run's main process: a worker process ignores SIGINT (the main process stops the run). A
-    stop signal abandons the batch between two jobs (`interrupts.check_stop`).
+    stop signal abandons the batch between two groups of its jobs (`phase_chunks`,
+    `interrupts.check_stop`).
     """
     if main_pid is not None:
         ignore_sigint_in_worker(main_pid)
     t0 = time.perf_counter()
     rows, psds, spatials = [], [], []
-    for job in jobs:
+    for chunk in phase_chunks(jobs):
         check_stop()
         with deferred():
             if psd is None:
-                row, p, s = job_tables(job, roads)
+                outs = batch_tables(chunk, roads)
             else:
-                row, p, s = job_tables(job, roads, psd=True, psd_resolution_hz=psd[0],
-                                       psd_max_frequency_hz=psd[1])
-        rows.append(row)
-        if p is not None:
-            psds.append(pa.Table.from_pandas(p, schema=PSD_SCHEMA, preserve_index=False))
-        if s is not None:
-            spatials.append(pa.Table.from_pandas(s, schema=SPATIAL_SCHEMA, preserve_index=False))
+                outs = batch_tables(chunk, roads, psd=True, psd_resolution_hz=psd[0],
+                                    psd_max_frequency_hz=psd[1])
+        for row, p, s in outs:
+            rows.append(row)
+            if p is not None:
+                psds.append(pa.Table.from_pandas(p, schema=PSD_SCHEMA, preserve_index=False))
+            if s is not None:
+                spatials.append(pa.Table.from_pandas(s, schema=SPATIAL_SCHEMA,
+                                                     preserve_index=False))
     table = pa.concat_tables(psds) if psds else None
     spatial = None
     if any(j.get("spatial_bin_m") is not None for j in jobs):

@@ -112,21 +112,6 @@ def check_stop() -> None:
         raise BatchAbandoned(signal_name(_STATE.signum))
 
 
-def interruption(exc: BaseException) -> BaseException | None:
-    """The interrupt behind `exc`, or None: a KeyboardInterrupt itself, or the `SystemError`
-    numba's dispatcher raises when a KeyboardInterrupt is raised during a compiled call
-    ("... returned a result with an exception set", the KeyboardInterrupt as its cause)."""
-    seen = 0
-    while exc is not None and seen < 8:
-        if isinstance(exc, KeyboardInterrupt):
-            return exc
-        if not isinstance(exc, SystemError):
-            return None
-        exc = exc.__cause__ or exc.__context__
-        seen += 1
-    return None
-
-
 def ignore_sigint_in_worker(main_pid: int) -> None:
     """In a worker process's main thread, ignore SIGINT: the run's main process decides."""
     if os.getpid() != main_pid and _on_main_thread():
