@@ -8,9 +8,14 @@ efficiency against the single-core kernel, and peak memory against the number of
   separately), so the figure is the steady state a long sweep sees. Efficiency = jobs/s on N workers
   / (N x jobs/s of the kernel on one core), against the bare kernel (no measures) and against the
   kernel with the streamed measures (the kernel call a sweep job makes).
-- Side by side: rounds of (bare kernel calls, a sweep, kernel + measures calls) in turn, so the
-  kernel and the sweep are timed under the same load of a shared machine (the best-of figure
-  above compares a sweep's average with the kernel's quietest moment); median over rounds.
+- Side by side: rounds of (bare kernel calls, kernel + measures calls, a sweep, kernel +
+  measures calls, bare kernel calls) in turn, so the kernel and the sweep are timed under the
+  same load of a shared machine, a drift during the round weighing on both sides (the best-of
+  figure above compares a sweep's average with the kernel's quietest moment); median over
+  rounds.
+- A worker's own loop: blocks of `execute.run_batch` (a task's jobs: their Python, kernels and
+  measures) between halves of bare and kernel + measures calls, in one process; the closest
+  pairing (a fraction of a second apart), without a run's fixed cost and Parquet writing.
 - Memory: peak resident memory of the whole process tree (main process and workers, sampled
   every 20 ms) of `sweep run` on sweeps of 1,000 and 10,000 short jobs; it must not grow with
   the number of jobs.
@@ -123,19 +128,52 @@ def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path,
             "warmup_s": warm_s}
 
 
-def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration: float,
-                      tmp: Path, variant: str = "general") -> dict[str, float]:
-    """Sweep throughput against the kernel measured side by side: each round times the same
-    number of bare kernel calls, a sweep of `jobs_per_round` x `n_workers` jobs (a fresh
-    folder) and as many kernel calls with the streamed measures, in turn, so that both see the
-    same load of a shared machine; the figure is the median over rounds of
-    (sweep jobs/s) / (n_workers x kernel jobs/s), with the kernel's mean time per call."""
+def batch_efficiency(blocks: int, jobs_per_block: int, duration: float, tmp: Path,
+                     variant: str = "general") -> dict[str, float]:
+    """A worker's own loop against the kernel, side by side in one process: each block times
+    half of `jobs_per_block` bare and kernel + measures calls, one `execute.run_batch` of
+    `jobs_per_block` jobs (what a worker runs for a task: the jobs' Python, kernels and
+    measures, no PSD), then the two halves again in the reverse order. Blocks of a fraction of
+    a second pair the two more closely than whole sweeps can (a run's fixed cost, its plan and
+    its Parquet writing are the sweep figures' part); median over blocks."""
+    from truckride_sweep.sweep.execute import assign_kernels, run_batch
+    from truckride_sweep.sweep.plan import make_plan
+    from truckride_sweep.sweep.spec import parse_spec
+
+    kernel_s = _kernel_timer(duration, variant)
+    plan = make_plan(parse_spec(_spec_text(blocks * jobs_per_block, duration, 3.0),
+                                source=f"blocks{variant}.toml", base_dir=tmp))
+    jobs, _ = assign_kernels(plan.job_dicts(), plan.roads, variant)
+    run_batch(jobs[:2], plan.roads, None)
+    half = max(jobs_per_block // 2, 1)
+    eff_bare, eff_meas, job_s, bare_s, meas_s = [], [], [], [], []
+    for i in range(blocks):
+        before = kernel_s("bare", half), kernel_s("measures", half)
+        rows, _, _, wall = run_batch(jobs[i * jobs_per_block:(i + 1) * jobs_per_block],
+                                     plan.roads, None)
+        assert all(r["status"] == "ok" for r in rows)
+        after = kernel_s("measures", half), kernel_s("bare", half)
+        b, m, w = 0.5 * (before[0] + after[1]), 0.5 * (before[1] + after[0]), wall / len(rows)
+        eff_bare.append(b / w)
+        eff_meas.append(m / w)
+        job_s.append(w)
+        bare_s.append(b)
+        meas_s.append(m)
+    med = statistics.median
+    q = statistics.quantiles(eff_bare, n=4) if blocks > 1 else [eff_bare[0], 0, eff_bare[0]]
+    return {"variant": variant, "blocks": blocks, "jobs_per_block": jobs_per_block,
+            "batch_s_per_job": med(job_s), "bare_kernel_s": med(bare_s),
+            "measures_kernel_s": med(meas_s), "efficiency_vs_kernel": med(eff_bare),
+            "efficiency_vs_kernel_quartiles": [q[0], q[2]],
+            "efficiency_vs_kernel_with_measures": med(eff_meas)}
+
+
+def _kernel_timer(duration: float, variant: str):
+    """``kernel_s(name, n)``: mean wall time of `n` calls of the benchmark job's kernel
+    (``"bare"`` or ``"measures"``), each from a fresh accumulator."""
     from bench_kernel import ACC_ARG, kernel_args
 
     from truckride_sweep.roads.shipped import load_road
-    from truckride_sweep.sweep.execute import run_sweep
-    from truckride_sweep.sweep.plan import make_plan
-    from truckride_sweep.sweep.spec import parse_spec
 
     road = load_road("medium")
     calls = {name: kernel_args(road, "footprint", duration, name)[0]
@@ -151,14 +189,35 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
             fn(*args)
         return (time.perf_counter() - t0) / n
 
+    for name in calls:
+        kernel_s(name, 1)  # compile / load
+    return kernel_s
+
+
+def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration: float,
+                      tmp: Path, variant: str = "general") -> dict[str, float]:
+    """Sweep throughput against the kernel measured side by side: each round times half of
+    `jobs_per_round` bare kernel calls and as many kernel calls with the streamed measures,
+    a sweep of `jobs_per_round` x `n_workers` jobs (a fresh folder), then the two halves again
+    in the reverse order, so that both see the same load of a shared machine; the figure is
+    the median over rounds of
+    (sweep jobs/s) / (n_workers x kernel jobs/s), with the kernel's mean time per call."""
+    from truckride_sweep.sweep.execute import run_sweep
+    from truckride_sweep.sweep.plan import make_plan
+    from truckride_sweep.sweep.spec import parse_spec
+
+    kernel_s = _kernel_timer(duration, variant)
     n = jobs_per_round * n_workers
     warm = make_plan(parse_spec(_spec_text(2 * n_workers, duration, 3.0), source="pw.toml",
                                 base_dir=tmp))
     run_sweep(warm, tmp / f"pair-warm-{n_workers}-{variant}", n_jobs=n_workers, progress=False,
               kernel=variant)
     eff_bare, eff_meas, sweep_job_s, bare_s, meas_s = [], [], [], [], []
+    half = max(jobs_per_round // 2, 1)
     for r in range(rounds):
-        b = kernel_s("bare", jobs_per_round)
+        # the kernels' halves before and after the sweep: a load that drifts during the round
+        # weighs on both sides alike
+        before = kernel_s("bare", half), kernel_s("measures", half)
         plan = make_plan(parse_spec(_spec_text(n, duration, 3.0),
                                     source=f"p{n_workers}-{r}{variant}.toml", base_dir=tmp))
         t0 = time.perf_counter()
@@ -166,7 +225,9 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
                         progress=False, kernel=variant)
         wall = time.perf_counter() - t0
         assert res.n_failed == 0 and res.n_run == n
-        m = kernel_s("measures", jobs_per_round)
+        after = kernel_s("measures", half), kernel_s("bare", half)
+        b = 0.5 * (before[0] + after[1])
+        m = 0.5 * (before[1] + after[0])
         rate = n / wall
         eff_bare.append(rate * b / n_workers)
         eff_meas.append(rate * m / n_workers)
@@ -258,9 +319,11 @@ def main(argv: list[str] | None = None) -> dict:
                     v[key]["jobs_per_s"] / (n * stream_rate))
             # 150 jobs a worker per round: a run's fixed cost (about 0.05 s) weighs 2-3 % of
             # a round's sweep, as in a sweep of a few hundred jobs (at 60 it weighed 6 %)
-            rounds, per_round = (2, 10) if ns.quick else (4, 150)
+            rounds, per_round = (2, 10) if ns.quick else (6, 150)
             v["paired"] = [paired_efficiency(w, per_round, rounds, duration, tmp, variant)
                            for w in (1, 2)]
+            v["batches"] = batch_efficiency(*((4, 4) if ns.quick else (30, 20)), duration,
+                                            tmp, variant)
         fig["memory"] = [peak_memory(n, tmp) for n in ((300, 3000) if ns.quick
                                                       else (1000, 10000))]
 
@@ -278,8 +341,8 @@ def main(argv: list[str] | None = None) -> dict:
             print(f"{r['workers']:>8}{r['jobs']:>8}{r['wall_s']:>9.2f}{r['jobs_per_s']:>9.1f}"
                   f"{r['efficiency_vs_kernel']:>13.1%}"
                   f"{r['efficiency_vs_kernel_with_measures']:>24.1%}{r['warmup_s']:>11.2f}")
-        print("side by side (each round: bare kernel calls, the sweep, kernel + measures "
-              "calls; median over rounds):")
+        print("side by side (each round: bare and kernel + measures calls, the sweep, the "
+              "same calls again; median over rounds):")
         print(f"{'workers':>8}{'jobs':>8}{'sweep ms/job':>14}{'bare ms':>9}{'+meas ms':>10}"
               f"{'vs N x bare':>13}{'vs N x kernel+measures':>24}")
         for r in v["paired"]:
@@ -290,6 +353,14 @@ def main(argv: list[str] | None = None) -> dict:
                   f"{r['efficiency_vs_kernel']:>13.1%}"
                   f"{r['efficiency_vs_kernel_with_measures']:>24.1%}   "
                   f"(bare: {lo:.1%}-{hi:.1%})")
+        bt = v["batches"]
+        lo, hi = bt["efficiency_vs_kernel_quartiles"]
+        print(f"a worker's own loop (execute.run_batch of {bt['jobs_per_block']} jobs between "
+              f"kernel calls, median of {bt['blocks']} blocks): "
+              f"{bt['batch_s_per_job'] * 1e3:.2f} ms/job, bare {bt['bare_kernel_s'] * 1e3:.2f}, "
+              f"+meas {bt['measures_kernel_s'] * 1e3:.2f}: {bt['efficiency_vs_kernel']:.1%} of "
+              f"bare (quartiles {lo:.1%}-{hi:.1%}), "
+              f"{bt['efficiency_vs_kernel_with_measures']:.1%} of kernel + measures")
         p1, p2 = v["paired"]
         print(f"parallel speed-up 2 vs 1 worker: "
               f"{v['workers_2']['jobs_per_s'] / v['workers_1']['jobs_per_s']:.2f}x "
