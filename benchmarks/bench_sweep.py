@@ -296,7 +296,7 @@ def main(argv: list[str] | None = None) -> dict:
 
     duration = 30.0
     # Sweeps of 600 and 1,200 jobs (the users' sweeps have thousands): a run's fixed cost
-    # (lock, parts scan, plan, consolidation, about 0.05 s) weighs as in use, under 1 %.
+    # (lock, parts scan, plan, consolidation: 0.07-0.15 s measured) weighs as in use, 1-2 %.
     n1, n2 = (16, 32) if ns.quick else (600, 1200)
     fig: dict = {"benchmark": "sweep", "version": __version__, "host": platform.node(),
                  "cores": os.cpu_count(), "date": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -317,9 +317,11 @@ def main(argv: list[str] | None = None) -> dict:
                 v[key]["efficiency_vs_kernel"] = v[key]["jobs_per_s"] / (n * kernel_rate)
                 v[key]["efficiency_vs_kernel_with_measures"] = (
                     v[key]["jobs_per_s"] / (n * stream_rate))
-            # 150 jobs a worker per round: a run's fixed cost (about 0.05 s) weighs 2-3 % of
-            # a round's sweep, as in a sweep of a few hundred jobs (at 60 it weighed 6 %)
-            rounds, per_round = (2, 10) if ns.quick else (6, 150)
+            # The throughput runs' size, 600 jobs a worker per round: a run's fixed cost
+            # (plan files, parts scan, consolidation: 0.07-0.15 s measured) weighs 1-2 % of
+            # it, as in a user's sweep of a few thousand jobs it weighs less (at 150 jobs a
+            # round it weighed 3-7 %)
+            rounds, per_round = (2, 10) if ns.quick else (3, n1)
             v["paired"] = [paired_efficiency(w, per_round, rounds, duration, tmp, variant)
                            for w in (1, 2)]
             v["batches"] = batch_efficiency(*((4, 4) if ns.quick else (30, 20)), duration,

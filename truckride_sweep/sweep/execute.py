@@ -194,7 +194,7 @@ def batch_tables(
                         None, None))
         except Exception as exc:  # noqa: BLE001 - a sweep must survive any single job
             if (stop := interruption(exc)) is not None:
-                raise stop from None  # Ctrl-C inside the kernel is not a failure of the job
+                raise stop from None  # Ctrl-C in a compiled call is not a failure of the job
             out.append(({"job_id": job["job_id"], "status": "failed",
                          "error": f"{type(exc).__name__}: {exc}"}, None, None))
     return out
@@ -314,9 +314,9 @@ def _vehicle(preset: str, fields: tuple[tuple[str, float], ...], plane: str | No
     return v if plane is None else v.with_plane(plane)
 
 
-#: Most RK4 steps of the jobs a worker simulates together (`batch_tables`): about 0.1 s of
-#: kernel, so that a stop signal waits little, and recorded channels (PSD or spatial jobs)
-#: are held for a few jobs at once only.
+#: Most RK4 steps of the jobs a worker simulates together (`batch_tables`): 0.1 s of the
+#: thesis truck's kernel (0.9 s of a five-axle 3-D one), so that a stop signal waits little,
+#: and recorded channels (PSD or spatial jobs) are held for a few jobs at once only.
 PHASE_STEPS = 250_000
 
 
