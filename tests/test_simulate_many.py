@@ -7,6 +7,7 @@ Python around the kernel calls, so any difference at all (tolerance: none) is a 
 
 from __future__ import annotations
 
+import inspect
 import warnings
 
 import numpy as np
@@ -124,6 +125,15 @@ def test_a_prepared_run_is_the_run_of_simulate():
     assert not np.array_equal(run.call.acc, before)
     with pytest.raises(InputError, match="taper_m"):
         prepare_run(road="smooth", speed_kmh=80.0, taper_m=1e6)
+
+
+def test_prepare_run_takes_exactly_simulate_s_parameters():
+    """The two signatures are written out twice (simulate's is its documentation): the same
+    names, kinds and defaults, so that `simulate_many` runs what `simulate` would."""
+    a = inspect.signature(prepare_run).parameters
+    b = inspect.signature(simulate).parameters
+    assert list(a) == list(b)
+    assert [(p.kind, p.default) for p in a.values()] == [(p.kind, p.default) for p in b.values()]
 
 
 def test_warnings_point_at_the_caller_of_simulate():
