@@ -116,13 +116,16 @@ def test_ctrl_c_during_a_kernel_stops_every_run(monkeypatch):
 
 def test_a_prepared_run_is_the_run_of_simulate():
     """`finish_run(prepare_run(...))` is `simulate` (which is that); preparing checks the
-    input and runs nothing (the accumulator is untouched until the kernel runs)."""
+    input and runs nothing (the accumulator is untouched until the kernel runs), and a
+    prepared run runs once."""
     kwargs = dict(road="medium", speed_kmh=85.0, record=False, me_f_kgm=0.3, **SHORT)
     run = prepare_run(**kwargs)
     before = run.call.acc.copy()
     assert np.array_equal(run.call.acc, before)
     assert finish_run(run).measures() == simulate(**kwargs).measures()
     assert not np.array_equal(run.call.acc, before)
+    with pytest.raises(InputError, match="has run already"):
+        finish_run(run)  # a second kernel run would add to the first's sums
     with pytest.raises(InputError, match="taper_m"):
         prepare_run(road="smooth", speed_kmh=80.0, taper_m=1e6)
 

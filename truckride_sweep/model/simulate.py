@@ -721,7 +721,7 @@ def simulate_many(runs: Sequence[Mapping[str, Any]]) -> list[SimulationResult | 
     raw = []
     for p in prepared:
         try:
-            raw.append(p if isinstance(p, Exception) else p.integrate(*p.call.args))
+            raw.append(p if isinstance(p, Exception) else p.run_kernel())
         except Exception as exc:  # noqa: BLE001
             if (stop := interruption(exc)) is not None:
                 raise stop from None  # Ctrl-C during a kernel stops them all
@@ -741,7 +741,7 @@ def simulate_many(runs: Sequence[Mapping[str, Any]]) -> list[SimulationResult | 
 @dataclass
 class PreparedRun:
     """A checked run with its kernel's arguments (`prepare_run`), ready for its kernel
-    (``integrate(*call.args)``) and for `finish_run`."""
+    (`run_kernel`, once) and for `finish_run`."""
 
     vehicle: Vehicle
     span: RunSpan
@@ -750,6 +750,22 @@ class PreparedRun:
     params: dict[str, Any]
     tire_model: str
     record: bool
+    ran: bool = False
+
+    def run_kernel(self) -> tuple:
+        """Run the kernel (its return value, for `finish_run`).
+
+        Raises
+        ------
+        InputError
+            If it ran already: the kernel accumulates the measures into the run's accumulator,
+            so a second run would add to the first's.
+        """
+        if self.ran:
+            raise InputError("this prepared run has run already (its accumulator holds its "
+                             "measures); prepare it again with prepare_run().")
+        self.ran = True
+        return self.integrate(*self.call.args)
 
 
 def prepare_run(
@@ -865,7 +881,7 @@ def finish_run(run: PreparedRun, raw: tuple | None = None) -> SimulationResult:
         The run left the physically possible states or became non-finite (`simulate`).
     """
     if raw is None:
-        raw = run.integrate(*run.call.args)
+        raw = run.run_kernel()
     rec, status, step, index, value = raw
     vehicle, span, tire_model, record = run.vehicle, run.span, run.tire_model, run.record
     model, layout, acc = run.call.model, run.call.layout, run.call.acc
