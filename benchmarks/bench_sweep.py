@@ -79,25 +79,11 @@ def kernel_job_s(duration: float, variant: str = "general",
                  repeats: int = 15) -> dict[str, float]:
     """Best wall time of one job's kernel call (`variant`), bare and with the measures a
     sweep streams, timed in turn (the single-core references)."""
-    from bench_kernel import ACC_ARG, kernel_args
-
-    from truckride_sweep.roads.shipped import load_road
-
-    road = load_road("medium")
-    out = {}
-    calls = {name: kernel_args(road, "footprint", duration, name)[0]
-             for name in ("bare", "measures")}
-    fns = {name: kernel_fn(args, variant) for name, args in calls.items()}
-    fresh = {name: args[ACC_ARG].copy() for name, args in calls.items()}
-    for name in calls:
-        fns[name](*calls[name])  # compile / load
-        out[name] = float("inf")
+    kernel_s = _kernel_timer(duration, variant)
+    out = {"bare": float("inf"), "measures": float("inf")}
     for _ in range(repeats):
-        for name, args in calls.items():
-            args[ACC_ARG][:] = fresh[name]
-            t0 = time.perf_counter()
-            fns[name](*args)
-            out[name] = min(out[name], time.perf_counter() - t0)
+        for name in out:
+            out[name] = min(out[name], kernel_s(name, 1))
     return out
 
 
@@ -145,27 +131,41 @@ def batch_efficiency(blocks: int, jobs_per_block: int, duration: float, tmp: Pat
                                 source=f"blocks{variant}.toml", base_dir=tmp))
     jobs, _ = assign_kernels(plan.job_dicts(), plan.roads, variant)
     run_batch(jobs[:2], plan.roads, None)
-    half = max(jobs_per_block // 2, 1)
-    eff_bare, eff_meas, job_s, bare_s, meas_s = [], [], [], [], []
-    for i in range(blocks):
-        before = kernel_s("bare", half), kernel_s("measures", half)
+
+    def block(i: int) -> float:
         rows, _, _, wall = run_batch(jobs[i * jobs_per_block:(i + 1) * jobs_per_block],
                                      plan.roads, None)
         assert all(r["status"] == "ok" for r in rows)
+        return wall / len(rows)
+
+    fig = _bracketed(kernel_s, max(jobs_per_block // 2, 1), blocks, 1, block)
+    return {"variant": variant, "blocks": blocks, "jobs_per_block": jobs_per_block,
+            "batch_s_per_job": fig.pop("s_per_job"), **fig}
+
+
+def _bracketed(kernel_s, half: int, rounds: int, n_workers: int, run) -> dict[str, float]:
+    """Medians over `rounds` of `run(r)` (seconds per job of round r on `n_workers`) against
+    the kernel timed around it: `half` bare and `half` kernel + measures calls before, the
+    same after in the reverse order (a load that drifts during the round weighs on both
+    sides alike). Efficiency = kernel s per job / (n_workers x run's s per job)."""
+    eff_bare, eff_meas, job_s, bare_s, meas_s = [], [], [], [], []
+    for r in range(rounds):
+        before = kernel_s("bare", half), kernel_s("measures", half)
+        s = run(r)
         after = kernel_s("measures", half), kernel_s("bare", half)
-        b, m, w = 0.5 * (before[0] + after[1]), 0.5 * (before[1] + after[0]), wall / len(rows)
-        eff_bare.append(b / w)
-        eff_meas.append(m / w)
-        job_s.append(w)
+        b, m = 0.5 * (before[0] + after[1]), 0.5 * (before[1] + after[0])
+        eff_bare.append(b / (n_workers * s))
+        eff_meas.append(m / (n_workers * s))
+        job_s.append(s)
         bare_s.append(b)
         meas_s.append(m)
     med = statistics.median
-    q = statistics.quantiles(eff_bare, n=4) if blocks > 1 else [eff_bare[0], 0, eff_bare[0]]
-    return {"variant": variant, "blocks": blocks, "jobs_per_block": jobs_per_block,
-            "batch_s_per_job": med(job_s), "bare_kernel_s": med(bare_s),
+    q = statistics.quantiles(eff_bare, n=4) if rounds > 1 else [eff_bare[0]] * 3
+    return {"s_per_job": med(job_s), "bare_kernel_s": med(bare_s),
             "measures_kernel_s": med(meas_s), "efficiency_vs_kernel": med(eff_bare),
-            "efficiency_vs_kernel_quartiles": [q[0], q[2]],
-            "efficiency_vs_kernel_with_measures": med(eff_meas)}
+            "efficiency_vs_kernel_with_measures": med(eff_meas),
+            "efficiency_vs_kernel_range": [min(eff_bare), max(eff_bare)],
+            "efficiency_vs_kernel_quartiles": [q[0], q[2]]}
 
 
 def _kernel_timer(duration: float, variant: str):
@@ -212,12 +212,8 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
                                 base_dir=tmp))
     run_sweep(warm, tmp / f"pair-warm-{n_workers}-{variant}", n_jobs=n_workers, progress=False,
               kernel=variant)
-    eff_bare, eff_meas, sweep_job_s, bare_s, meas_s = [], [], [], [], []
-    half = max(jobs_per_round // 2, 1)
-    for r in range(rounds):
-        # the kernels' halves before and after the sweep: a load that drifts during the round
-        # weighs on both sides alike
-        before = kernel_s("bare", half), kernel_s("measures", half)
+
+    def sweep(r: int) -> float:
         plan = make_plan(parse_spec(_spec_text(n, duration, 3.0),
                                     source=f"p{n_workers}-{r}{variant}.toml", base_dir=tmp))
         t0 = time.perf_counter()
@@ -225,21 +221,11 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
                         progress=False, kernel=variant)
         wall = time.perf_counter() - t0
         assert res.n_failed == 0 and res.n_run == n
-        after = kernel_s("measures", half), kernel_s("bare", half)
-        b = 0.5 * (before[0] + after[1])
-        m = 0.5 * (before[1] + after[0])
-        rate = n / wall
-        eff_bare.append(rate * b / n_workers)
-        eff_meas.append(rate * m / n_workers)
-        sweep_job_s.append(wall / n)
-        bare_s.append(b)
-        meas_s.append(m)
-    med = statistics.median
+        return wall / n
+
+    fig = _bracketed(kernel_s, max(jobs_per_round // 2, 1), rounds, n_workers, sweep)
     return {"variant": variant, "workers": n_workers, "jobs_per_round": n, "rounds": rounds,
-            "sweep_s_per_job": med(sweep_job_s), "bare_kernel_s": med(bare_s),
-            "measures_kernel_s": med(meas_s), "efficiency_vs_kernel": med(eff_bare),
-            "efficiency_vs_kernel_with_measures": med(eff_meas),
-            "efficiency_vs_kernel_range": [min(eff_bare), max(eff_bare)]}
+            "sweep_s_per_job": fig.pop("s_per_job"), **fig}
 
 
 def _tree_rss_bytes(pid: int) -> int:

@@ -22,6 +22,8 @@ from pathlib import Path
 
 from filelock import FileLock
 
+from truckride_sweep.core.atomic import write_text
+
 __all__ = ["STAMP_NAME", "numba_sources", "refresh", "refresh_cache_of", "sources_stamp"]
 
 #: File in a numba cache folder holding the `sources_stamp` its compiled files were made from.
@@ -66,7 +68,7 @@ def refresh(cache_dir: Path, stamp: str) -> bool:
             for f in (*cache_dir.glob("*.nbi"), *cache_dir.glob("*.nbc")):
                 f.unlink(missing_ok=True)
                 removed = True
-            stamp_file.write_text(stamp)
+            write_text(stamp_file, stamp)
             return removed
     except OSError:
         return False

@@ -261,9 +261,9 @@ def pair_coefficients(coef_a: np.ndarray | None, coef_b: np.ndarray | None) -> n
     rows = [np.zeros((0, 5)) if c is None else np.asarray(c, dtype=np.float64).reshape(-1, 5)
             for c in (coef_a, coef_b)]
     n = max(r.shape[0] for r in rows)
-    lanes = [np.vstack([r, np.tile(_IDENTITY, (n - r.shape[0], 1))]) for r in rows]
+    padded = [np.vstack([r, np.tile(_IDENTITY, (n - r.shape[0], 1))]) for r in rows]
     sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
-    return np.ascontiguousarray(np.stack([lanes[0] * sign, lanes[1] * sign], axis=2).ravel())
+    return np.ascontiguousarray(np.stack([padded[0] * sign, padded[1] * sign], axis=2).ravel())
 
 
 @intrinsic

@@ -265,7 +265,7 @@ def _stream_source(structure: tuple) -> str:
     rows = [*pattern, ()]  # the idle partner of an odd last signal sums nothing
     first = np.cumsum([0, *(len(cols) for cols in rows)])  # row starts in the list ``mvp``
     out = []
-    for p in range((n_signal + 1) // 2):
+    for p in range(k.n_pairs(n_signal)):
         for lane, i in (("xa", 2 * p), ("xb", 2 * p + 1)):
             out.append(f"{lane} = 0.0")
             out += [f"{lane} += mvp[{first[i] + m}] * dy[{n_q + j}]"

@@ -184,20 +184,26 @@ def batch_tables(
     out = []
     for job, run in zip(jobs, runs, strict=True):
         result = run if isinstance(run, Exception) else next(results)
-        try:
-            if isinstance(result, Exception):
-                raise result
-            out.append(_job_outputs(job, result, psd, psd_resolution_hz,
-                                    psd_max_frequency_hz))
-        except (InputError, SimulationError) as exc:
-            out.append(({"job_id": job["job_id"], "status": "failed", "error": str(exc)},
-                        None, None))
-        except Exception as exc:  # noqa: BLE001 - a sweep must survive any single job
-            if (stop := interruption(exc)) is not None:
-                raise stop from None  # Ctrl-C in a compiled call is not a failure of the job
-            out.append(({"job_id": job["job_id"], "status": "failed",
-                         "error": f"{type(exc).__name__}: {exc}"}, None, None))
+        if not isinstance(result, Exception):
+            try:
+                out.append(_job_outputs(job, result, psd, psd_resolution_hz,
+                                        psd_max_frequency_hz))
+                continue
+            except Exception as exc:  # noqa: BLE001 - a sweep must survive any single job
+                result = exc
+        out.append((_failed_row(job, result), None, None))
     return out
+
+
+def _failed_row(job: dict[str, Any], exc: Exception) -> dict[str, Any]:
+    """The row of a failed job: an `InputError` or `SimulationError` by its message, anything
+    else with its type; an interrupt (a Ctrl-C numba wrapped in a compiled call) is raised,
+    not recorded."""
+    if (stop := interruption(exc)) is not None:
+        raise stop from None
+    error = str(exc) if isinstance(exc, (InputError, SimulationError)) else \
+        f"{type(exc).__name__}: {exc}"
+    return {"job_id": job["job_id"], "status": "failed", "error": error}
 
 
 def _job_outputs(job: dict[str, Any], result, psd: bool, psd_resolution_hz: float,
