@@ -335,25 +335,36 @@ def test_causal_rms_matches_analog_reference_on_a_simulated_truck(truck_run):
 
 
 @njit(cache=False)
-def _stream_pair(coef, n_sections, xa, xb):
-    """A jitted time loop calling the two-lane per-sample update, as the kernel does."""
-    state = np.zeros(filt.PAIR_STATES * n_sections)
+def _stream_pair(coef, xa, xb):
+    """A jitted time loop calling the per-sample update, as the kernel does: each call returns
+    the previous sample's outputs, a last call with zero input the last sample's."""
+    n_stages = coef.size // filt.PAIR_COEFS
+    state = np.zeros(filt.pair_state_size(n_stages))
     ya, yb = np.empty_like(xa), np.empty_like(xb)
     for i in range(xa.size):
-        ya[i], yb[i] = filt.sos_pair_step_at(coef, 0, state, 0, n_sections, xa[i], xb[i])
+        a, b = filt.sos_pair_step_at(coef, 0, state, 0, n_stages, xa[i], xb[i])
+        if i > 0:
+            ya[i - 1], yb[i - 1] = a, b
+    ya[-1], yb[-1] = filt.sos_pair_step_at(coef, 0, state, 0, n_stages, 0.0, 0.0)
     return ya, yb
 
 
 @njit(cache=False)
-def _stream_packed(coef, sections, x1, x2, x3, x4):
-    """Two pairs of filters packed in one coefficient array (sections[0] then sections[1]
-    sections) and one state array (in the other order), advanced together sample by sample."""
-    n1, n2 = sections[0], sections[1]
-    state = np.zeros(filt.PAIR_STATES * (n1 + n2))
+def _stream_packed(coef, c2, stages, x1, x2, x3, x4):
+    """Two pairs of filters packed in one coefficient array (the second pair's from index
+    `c2`) and one state array (in the other order), advanced together sample by sample."""
+    n1, n2 = stages[0], stages[1]
+    s1 = filt.pair_state_size(n2)
+    state = np.zeros(s1 + filt.pair_state_size(n1))
     y1, y2, y3, y4 = np.empty_like(x1), np.empty_like(x2), np.empty_like(x3), np.empty_like(x4)
-    for i in range(x1.size):
-        y1[i], y2[i] = filt.sos_pair_step_at(coef, 0, state, n2, n1, x1[i], x2[i])
-        y3[i], y4[i] = filt.sos_pair_step_at(coef, n1, state, 0, n2, x3[i], x4[i])
+    for i in range(x1.size + 1):
+        last = i == x1.size
+        a, b = filt.sos_pair_step_at(coef, 0, state, s1, n1, 0.0 if last else x1[i],
+                                     0.0 if last else x2[i])
+        c, d = filt.sos_pair_step_at(coef, c2, state, 0, n2, 0.0 if last else x3[i],
+                                     0.0 if last else x4[i])
+        if i > 0:
+            y1[i - 1], y2[i - 1], y3[i - 1], y4[i - 1] = a, b, c, d
     return y1, y2, y3, y4
 
 
@@ -377,7 +388,7 @@ def test_per_sample_update_equals_whole_record(pair):
     rng = np.random.default_rng(3)
     x = [_truck_like(rng, 60_000, fs) for _ in pair]
     coef = filt.pair_coefficients(*(_coefficients(name, fs) for name in pair))
-    got = _stream_pair(coef, coef.size // filt.PAIR_COEFS, *x)
+    got = _stream_pair(coef, *x)
     for name, xi, yi in zip(pair, x, got, strict=True):
         if name is None:
             np.testing.assert_array_equal(yi, xi)
@@ -413,29 +424,42 @@ def test_per_sample_update_against_extended_precision():
     for pair in (("Wk", "We"), ("Wd", "Wc")):
         x = [_truck_like(rng, 20_000, fs) for _ in pair]
         coef = filt.pair_coefficients(*(filt.weighting_coefficients(n, fs) for n in pair))
-        got = _stream_pair(coef, coef.size // filt.PAIR_COEFS, *x)
+        got = _stream_pair(coef, *x)
         for name, xi, yi in zip(pair, x, got, strict=True):
             ref = _sosfilt_extended(name, xi, fs)
             assert np.max(np.abs(yi - ref)) <= 2e-12 * np.max(np.abs(ref)), name
 
 
-def test_pair_coefficients_interleave_and_pad():
-    """Per section b0, b1, b2, -a1, -a2, each for lane 0 then lane 1; the shorter filter (We,
-    3 sections) gets an identity fourth section, a missing one identity sections only."""
+def _lane_sections(c, lane):
+    """The sections of one lane of `pair_coefficients`' stages, in cascade order."""
+    q = c.reshape(-1, 5, 2, 2)  # (stage, coefficient, half, lane)
+    return np.concatenate([q[:, :, 0, lane], q[:, :, 1, lane]])
+
+
+def test_pair_coefficients_layout_and_pad():
+    """Per stage v of M, b0, b1, b2, -a1, -a2, each as (lane 0 section v, lane 1 section v,
+    lane 0 section v + M, lane 1 section v + M); the shorter filter (We, 3 sections) gets an
+    identity fourth section, a missing one identity sections only, and a pair has at least
+    one stage (two sections a lane)."""
     wk, we = filt.weighting_coefficients("Wk", 1000.0), filt.weighting_coefficients("We", 1000.0)
-    c = filt.pair_coefficients(wk, we).reshape(4, 5, 2)
+    c = filt.pair_coefficients(wk, we)
+    assert c.size == 2 * filt.PAIR_COEFS
+    np.testing.assert_array_equal(c.reshape(2, 5, 2, 2)[1, :, 0, 0], wk.reshape(4, 5)[1]
+                                  * [1.0, 1.0, 1.0, -1.0, -1.0])  # stage 1: sections 1 and 3
     sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
-    np.testing.assert_array_equal(c[:, :, 0], wk.reshape(4, 5) * sign)
-    np.testing.assert_array_equal(c[:3, :, 1], we.reshape(3, 5) * sign)
-    np.testing.assert_array_equal(c[3, :, 1], [1.0, 0.0, 0.0, 0.0, 0.0])
-    alone = filt.pair_coefficients(None, we).reshape(3, 5, 2)
-    np.testing.assert_array_equal(alone[:, :, 0], np.tile([1.0, 0, 0, 0, 0], (3, 1)))
-    assert filt.pair_coefficients(None, None).size == 0
+    np.testing.assert_array_equal(_lane_sections(c, 0), wk.reshape(4, 5) * sign)
+    np.testing.assert_array_equal(_lane_sections(c, 1)[:3], we.reshape(3, 5) * sign)
+    np.testing.assert_array_equal(_lane_sections(c, 1)[3], [1.0, 0.0, 0.0, 0.0, 0.0])
+    alone = filt.pair_coefficients(None, we)
+    np.testing.assert_array_equal(_lane_sections(alone, 0), np.tile([1.0, 0, 0, 0, 0], (4, 1)))
+    none = filt.pair_coefficients(None, None)
+    assert none.size == filt.PAIR_COEFS
+    np.testing.assert_array_equal(_lane_sections(none, 1), np.tile([1.0, 0, 0, 0, 0], (2, 1)))
 
 
 def test_packed_filters_and_states():
     """Two pairs (Wk with We, Wd with Wc) sharing one coefficient array and one state array
-    (offsets in sections; the states stored in the other order) equal their separate
+    (offsets in floats; the states stored in the other order) equal their separate
     whole-record outputs to 3e-12 of the peak (as the previous test)."""
     fs = 1000.0
     rng = np.random.default_rng(4)
@@ -443,8 +467,8 @@ def test_packed_filters_and_states():
     names = ("Wk", "We", "Wd", "Wc")
     c1 = filt.pair_coefficients(*(filt.weighting_coefficients(n, fs) for n in names[:2]))
     c2 = filt.pair_coefficients(*(filt.weighting_coefficients(n, fs) for n in names[2:]))
-    sections = np.array([c1.size, c2.size]) // filt.PAIR_COEFS
-    got = _stream_packed(np.concatenate([c1, c2]), sections, *x)
+    stages = np.array([c1.size, c2.size]) // filt.PAIR_COEFS
+    got = _stream_packed(np.concatenate([c1, c2]), c1.size, stages, *x)
     for yi, name, xi in zip(got, names, x, strict=True):
         ref = filt.weight_causal(name, xi, fs)
         assert np.max(np.abs(yi - ref)) <= 3e-12 * np.max(np.abs(ref)), name
@@ -459,7 +483,7 @@ def llvm_allocates(func, *args) -> bool:
 
 
 def _one_update(coef, state, x):
-    ya, yb = filt.sos_pair_step_at(coef, 0, state, 0, 4, x, x)
+    ya, yb = filt.sos_pair_step_at(coef, 0, state, 0, 2, x, x)
     return ya + yb
 
 
@@ -472,8 +496,9 @@ def test_per_sample_update_does_not_allocate():
     a function that does allocate (so it can fail)."""
     wk = filt.weighting_coefficients("Wk", 1000.0)
     coef = filt.pair_coefficients(wk, wk)
-    assert not llvm_allocates(_one_update, coef, np.zeros(16), 1.0)
-    assert llvm_allocates(_allocating, coef, np.zeros(16), 1.0)
+    state = np.zeros(filt.pair_state_size(2))
+    assert not llvm_allocates(_one_update, coef, state, 1.0)
+    assert llvm_allocates(_allocating, coef, state, 1.0)
 
 
 if __name__ == "__main__":

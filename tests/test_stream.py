@@ -27,7 +27,9 @@ from truckride_sweep.core.errors import InputError
 from truckride_sweep.measures import stream
 from truckride_sweep.measures.filters import weighting_sos
 from truckride_sweep.measures.metrics import job_measures, measure_names
-from truckride_sweep.model.simulate import simulate
+from truckride_sweep.model.assembly import model_of
+from truckride_sweep.model.kernel import STATUS_OK, STATUS_TIRE_FORCE
+from truckride_sweep.model.simulate import prepare_run, simulate
 from truckride_sweep.model.vehicle import get_preset
 from truckride_sweep.roads.synthesis import synthesize_iso8608
 
@@ -114,6 +116,46 @@ def test_kernel_records_its_filters_outputs():
                       (res.acc_driver_wk_ms2, res.driver_acc_ms2(3.0), "Wk")):
         ref = causal(w, x, fs)
         assert np.max(np.abs(got - ref)) <= 1e-11 * np.max(np.abs(ref)), w
+
+
+def _kernel_weighted(record_every: int = 1, force_limit_n: float | None = None):
+    """The weighted rows of the kernel's record of a 2 s run (0.5 s run-in, a driver channel),
+    every `record_every`-th step, its tire-force bound `force_limit_n` (a run that stops), and
+    the kernel's status and step."""
+    run = prepare_run(TRUCK, "medium", speed_kmh=80, duration_s=2.0, run_in_s=0.5,
+                      driver_offset_m=1.0, record_every=record_every)
+    args = list(run.call.args)
+    args[23] = args[23].copy()  # a fresh accumulator for each call
+    if force_limit_n is not None:
+        args[20] = np.full_like(args[20], force_limit_n)
+    rec, status, step, _index, _value = run.integrate(*args)
+    n_signal = int(args[24][stream.LAY_N_SIGNAL])
+    return rec[-n_signal:], status, step
+
+
+@pytest.mark.parametrize("every", [7, 8])
+def test_recorded_weighted_channels_at_every_record_step(every):
+    """The filters' outputs come a step late (`stream_signal_pair`): the kernel writes each
+    into its step's record slot one step later, and the last step's after the loop. Recording
+    every 7th step (the last step not recorded) and every 8th (the last one recorded) gives,
+    bit for bit, every 7th / 8th column of the record of every step."""
+    full, status, _ = _kernel_weighted()
+    assert status == STATUS_OK and np.isfinite(full).all()
+    part, status, _ = _kernel_weighted(every)
+    assert status == STATUS_OK
+    np.testing.assert_array_equal(part, full[:, ::every])
+
+
+def test_a_stopped_runs_weighted_channels_end_with_its_last_step():
+    """A run stopped by a tire-force bound (10 % above the rear static load) records the
+    weighted channels of every step it streamed, the last one's flushed after the loop, equal
+    bit for bit to those of the run without the bound, and NaN after."""
+    full, _, _ = _kernel_weighted()
+    rear_static_n = model_of(TRUCK).tire_sets[1].load_n
+    part, status, step = _kernel_weighted(force_limit_n=1.1 * rear_static_n)
+    assert status == STATUS_TIRE_FORCE and 0 < step < full.shape[1] - 1
+    np.testing.assert_array_equal(part[:, :step], full[:, :step])
+    assert np.isnan(part[:, step:]).all()
 
 
 def test_record_false_gives_the_same_measures_and_no_channels():
@@ -218,12 +260,13 @@ def test_compensated_sums_keep_a_long_window_exact():
 
 
 def _helpers_once(acc, lay, coef):
-    ya, yb = stream.stream_signal_pair(acc, lay, coef, 0, 1.0, 0.5, True)
+    ya, yb = stream.stream_signal_pair(acc, lay, coef, 0, 1.0, 0.5, 127, 0)
     stream.stream_force(acc, lay, 0, 2.0, True)
     stream.stream_patch(acc, lay, 0, 0.1, True)
     stream.stream_count(acc, lay, 127, 0)
+    fa, fb = stream.stream_flush_pair(acc, lay, coef, 0, 128, 0)
     stream.stream_close(acc, 128, 0)
-    return ya + yb
+    return ya + yb + fa + fb
 
 
 def test_helpers_do_not_allocate():

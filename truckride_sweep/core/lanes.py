@@ -1,11 +1,14 @@
-"""Two-lane float64 vectors for numba intrinsics: the LLVM pieces (load, store, pack, unpack,
-fused multiply-add of ``<2 x double>``) with which `measures.filters` and `measures.stream`
-advance two channels with one instruction each.
+"""Two- and four-lane float64 vectors for numba intrinsics: the LLVM pieces (load, store,
+pack, unpack, fused multiply-add of ``<2 x double>`` and ``<4 x double>``) with which
+`measures.filters` and `measures.stream` advance two channels with one instruction each (four
+lanes: two filter sections of each of the two channels).
 
 Why: numba's LLVM does not vectorise two channels advanced in lock step (they sit behind raw
 pointers it cannot prove apart), so the time loop ran the ISO 2631 filters and the signal sums
 one scalar at a time. Two lanes are SSE2 on x86-64 (NEON on arm64), present on every machine
-numba supports. Used only inside ``codegen`` functions of `numba.extending.intrinsic`.
+numba supports; four lanes are one AVX instruction where the processor has AVX, and LLVM
+splits them into two-lane halves where it has not (the same arithmetic, lane by lane). Used
+only inside ``codegen`` functions of `numba.extending.intrinsic`.
 """
 
 from __future__ import annotations
@@ -13,12 +16,14 @@ from __future__ import annotations
 from llvmlite import ir
 from numba.core import cgutils, types
 
-__all__ = ["F64", "PAIR", "accepts", "data_address", "fma", "index_i64", "lane", "load_pair",
-           "pack", "store_pair"]
+__all__ = ["F64", "PAIR", "QUAD", "accepts", "data_address", "fma", "index_i64", "lane",
+           "load_pair", "load_quad", "pack", "pack_quad", "store_pair", "store_quad"]
 
 F64 = ir.DoubleType()
 #: The LLVM type of two float64 lanes.
 PAIR = ir.VectorType(F64, 2)
+#: The LLVM type of four float64 lanes.
+QUAD = ir.VectorType(F64, 4)
 _I32 = ir.IntType(32)
 _I64 = ir.IntType(64)
 
@@ -40,9 +45,9 @@ def accepts(ty) -> bool:
             and (not isinstance(ty, types.Array) or ty.layout == "C"))
 
 
-def _address(builder, base, index, k: int):
+def _address(builder, base, index, k: int, vector=PAIR):
     at = builder.add(index, ir.Constant(_I64, k)) if k else index
-    return builder.bitcast(builder.gep(base, [at]), PAIR.as_pointer())
+    return builder.bitcast(builder.gep(base, [at]), vector.as_pointer())
 
 
 def load_pair(builder, base, index, k: int = 0):
@@ -55,22 +60,44 @@ def store_pair(builder, value, base, index, k: int = 0):
     builder.store(value, _address(builder, base, index, k), align=8)
 
 
+def load_quad(builder, base, index, k: int = 0):
+    """The four float64 at ``base[index + k]`` .. ``base[index + k + 3]`` (index: i64)."""
+    return builder.load(_address(builder, base, index, k, QUAD), align=8)
+
+
+def store_quad(builder, value, base, index, k: int = 0):
+    """Store four lanes at ``base[index + k]`` .. ``base[index + k + 3]``."""
+    builder.store(value, _address(builder, base, index, k, QUAD), align=8)
+
+
+def _packed(builder, vector, scalars):
+    v = ir.Constant(vector, ir.Undefined)
+    for k, x in enumerate(scalars):
+        v = builder.insert_element(v, x, ir.Constant(_I32, k))
+    return v
+
+
 def pack(builder, a, b):
     """The pair (a, b) of two float64 scalars."""
-    v = builder.insert_element(ir.Constant(PAIR, ir.Undefined), a, ir.Constant(_I32, 0))
-    return builder.insert_element(v, b, ir.Constant(_I32, 1))
+    return _packed(builder, PAIR, (a, b))
+
+
+def pack_quad(builder, a, b, c, d):
+    """The four lanes (a, b, c, d) of four float64 scalars."""
+    return _packed(builder, QUAD, (a, b, c, d))
 
 
 def lane(builder, v, k: int):
-    """Lane `k` (0 or 1) of a pair, a float64 scalar."""
+    """Lane `k` of a vector, a float64 scalar."""
     return builder.extract_element(v, ir.Constant(_I32, k))
 
 
 def fma(builder, a, b, c):
-    """a * b + c per lane, rounded once (``llvm.fma``): the same on every machine, whatever
-    the compiler's contraction of the surrounding code."""
-    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(PAIR, [PAIR] * 3),
-                                        "llvm.fma.v2f64")
+    """a * b + c per lane of two or four lanes, rounded once (``llvm.fma``): the same on every
+    machine, whatever the compiler's contraction of the surrounding code."""
+    vector = a.type
+    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vector, [vector] * 3),
+                                        f"llvm.fma.v{vector.count}f64")
     return builder.call(fn, [a, b, c])
 
 

@@ -32,6 +32,7 @@ __all__ = [
     "check_sample_rate",
     "check_time_step",
     "pair_coefficients",
+    "pair_state_size",
     "sos_pair_step_at",
     "weight_causal",
     "weighting_coefficients",
@@ -237,43 +238,60 @@ def weighting_coefficients(name: str, sample_rate_hz: float, *,
     return _flat(weighting_parameters(name).name, float(sample_rate_hz))
 
 
-#: Coefficients per section of a pair of filters (`pair_coefficients`): b0, b1, b2, -a1, -a2,
-#: each for lane 0 then lane 1.
-PAIR_COEFS = 10
-#: States per section of a pair: s1 and s2 of the transposed direct form II, each for both lanes.
-PAIR_STATES = 4
+#: Coefficients per stage of a pair of filters (`pair_coefficients`): b0, b1, b2, -a1, -a2, each
+#: on four lanes (section v of lane 0 and of lane 1, then section v + M of each).
+PAIR_COEFS = 20
+#: States per stage: s1 and s2 of the transposed direct form II, each on the four lanes.
+PAIR_STATES = 8
+#: After a pair's stages, its last stage's first-half output of the previous sample (two
+#: lanes), which the second half takes one sample later (`sos_pair_step_at`).
+PAIR_CARRY = 2
 _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0, 0.0])
 
 
-def pair_coefficients(coef_a: np.ndarray | None, coef_b: np.ndarray | None) -> np.ndarray:
-    """Two filters' sections (`weighting_coefficients`, or None: no filter) interleaved for
-    `sos_pair_step_at`: per section [b0, b1, b2, -a1, -a2], each for lane 0 then lane 1.
+@njit(inline="always", cache=True, nogil=True)
+def pair_state_size(n_stages):
+    """Floats of state a pair of `n_stages` stages takes (`sos_pair_step_at`)."""
+    return PAIR_STATES * n_stages + PAIR_CARRY
 
-    The shorter filter (or a missing one) is padded with identity sections (b0 = 1, the rest
-    0), which pass their input through exactly: 1 x + 0 = x, and their states stay 0.
+
+def pair_coefficients(coef_a: np.ndarray | None, coef_b: np.ndarray | None) -> np.ndarray:
+    """Two filters' sections (`weighting_coefficients`, or None: no filter) laid out for
+    `sos_pair_step_at`: 2 M sections per lane in M stages, stage v holding sections v and
+    v + M of both lanes; per stage [b0, b1, b2, -a1, -a2], each as (lane 0 section v, lane 1
+    section v, lane 0 section v + M, lane 1 section v + M).
+
+    The filters are padded with identity sections (b0 = 1, the rest 0), which pass their
+    input through exactly (1 x + 0 = x; their states stay 0), to the longer one's length
+    rounded up to even, at least 2: a missing filter is a delay of one sample like the rest.
 
     Returns
     -------
     numpy.ndarray
-        float64, `PAIR_COEFS` per section, as many sections as the longer filter has (0 when
-        neither lane is filtered).
+        float64, `PAIR_COEFS` per stage (``size // PAIR_COEFS`` stages, at least one).
     """
     rows = [np.zeros((0, 5)) if c is None else np.asarray(c, dtype=np.float64).reshape(-1, 5)
             for c in (coef_a, coef_b)]
-    n = max(r.shape[0] for r in rows)
-    padded = [np.vstack([r, np.tile(_IDENTITY, (n - r.shape[0], 1))]) for r in rows]
+    n = max(max(r.shape[0] for r in rows), 2)
+    n += n % 2
     sign = np.array([1.0, 1.0, 1.0, -1.0, -1.0])
-    return np.ascontiguousarray(np.stack([padded[0] * sign, padded[1] * sign], axis=2).ravel())
+    padded = [np.vstack([r, np.tile(_IDENTITY, (n - r.shape[0], 1))]) * sign for r in rows]
+    m = n // 2
+    # (stage, coefficient, half, lane): half 0 holds sections 0 .. M - 1, half 1 the rest
+    quad = np.stack([np.stack([p[:m], p[m:]], axis=2) for p in padded], axis=3)
+    return np.ascontiguousarray(quad.ravel())
 
 
 @intrinsic
-def _biquad_pair(typingctx, coef, c, state, s, xa, xb):
-    """One biquad section on two lanes (see `sos_pair_step_at`): coefficients at
-    ``coef[c : c + 10]``, states at ``state[s : s + 4]``; returns (ya, yb)."""
+def _stage(typingctx, coef, c, state, s, xa, xb, xc, xd):
+    """One stage of `sos_pair_step_at` (two biquad sections of each lane): coefficients at
+    ``coef[c : c + 20]``, states at ``state[s : s + 8]``, input lanes (xa, xb, xc, xd);
+    returns the four output lanes."""
     if not (lanes.accepts(coef) and lanes.accepts(state) and isinstance(c, types.Integer)
             and isinstance(s, types.Integer)):
         return None
-    sig = types.UniTuple(types.float64, 2)(coef, c, state, s, types.float64, types.float64)
+    f64 = types.float64
+    sig = types.UniTuple(f64, 4)(coef, c, state, s, f64, f64, f64, f64)
 
     def codegen(context, builder, signature, args):
         ty = signature.args
@@ -281,37 +299,52 @@ def _biquad_pair(typingctx, coef, c, state, s, xa, xb):
         sp = lanes.data_address(context, builder, ty[2], args[2])
         ci = lanes.index_i64(context, builder, args[1], ty[1])
         si = lanes.index_i64(context, builder, args[3], ty[3])
-        x = lanes.pack(builder, args[4], args[5])
-        b0, b1, b2, na1, na2 = (lanes.load_pair(builder, cp, ci, 2 * k) for k in range(5))
-        s1 = lanes.load_pair(builder, sp, si, 0)
-        s2 = lanes.load_pair(builder, sp, si, 2)
+        x = lanes.pack_quad(builder, *args[4:])
+        b0, b1, b2, na1, na2 = (lanes.load_quad(builder, cp, ci, 4 * k) for k in range(5))
+        s1 = lanes.load_quad(builder, sp, si, 0)
+        s2 = lanes.load_quad(builder, sp, si, 4)
         # y = b0 x + s1; s1 <- b1 x - a1 y + s2; s2 <- b2 x - a2 y (sosfilt's recursion)
         y = lanes.fma(builder, b0, x, s1)
         s1 = lanes.fma(builder, b1, x, lanes.fma(builder, na1, y, s2))
         s2 = lanes.fma(builder, b2, x, builder.fmul(na2, y))
-        lanes.store_pair(builder, s1, sp, si, 0)
-        lanes.store_pair(builder, s2, sp, si, 2)
+        lanes.store_quad(builder, s1, sp, si, 0)
+        lanes.store_quad(builder, s2, sp, si, 4)
         return context.make_tuple(builder, signature.return_type,
-                                  [lanes.lane(builder, y, 0), lanes.lane(builder, y, 1)])
+                                  [lanes.lane(builder, y, k) for k in range(4)])
 
     return sig, codegen
 
 
 @njit(inline="always", cache=True, nogil=True)
-def sos_pair_step_at(coef, c0, state, s0, n_sections, xa, xb):
-    """Advance two cascades of biquads by one input sample each; return their output samples.
+def sos_pair_step_at(coef, c0, state, s0, n_stages, xa, xb):
+    """Advance two cascades of biquads by one input sample each; return their output samples
+    of the sample before (0, 0 at the first call).
 
     The digital weighting of docs/model.md section 7 (thesis (3.12)-(3.16)) with the
-    coefficients of `weighting_coefficients` interleaved by `pair_coefficients`: transposed
-    direct form II per section, the recursion of `scipy.signal.sosfilt`, on two lanes of one
-    vector instruction (each product and sum rounded as one fused multiply-add, on every
-    machine). Section k uses ``coef[10 (c0 + k) : 10 (c0 + k) + 10]`` and updates
-    ``state[4 (s0 + k) : 4 (s0 + k) + 4]`` in place (arrays or `data_pointer`s of them), so
-    several pairs share one coefficient and one state array. No validation, no allocation.
+    coefficients of `weighting_coefficients` laid out by `pair_coefficients`: transposed
+    direct form II per section, the recursion of `scipy.signal.sosfilt`, each product and sum
+    rounded as one fused multiply-add on every machine. The 2 M sections of each cascade run
+    as a wavefront on four lanes: at sample n the first M sections of both channels take
+    sample n while the last M take the first half's output of sample n - 1, so each vector
+    instruction advances two sections of each channel and every section does exactly the
+    arithmetic of the cascade run in order (the outputs are those of the in-order cascade, a
+    sample later). After the record's last sample, one call with zero input returns that
+    sample's outputs (and ends the filters).
+
+    Stage v uses ``coef[c0 + 20 v : c0 + 20 v + 20]`` and updates ``state[s0 + 8 v : s0 + 8 v
+    + 8]``; the first half's carried output sits at ``state[s0 + 8 M : s0 + 8 M + 2]``
+    (`pair_state_size`), so several pairs share one coefficient and one state array (arrays
+    or `data_pointer`s). No validation, no allocation.
     """
-    for k in range(n_sections):
-        xa, xb = _biquad_pair(coef, PAIR_COEFS * (c0 + k), state, PAIR_STATES * (s0 + k), xa, xb)
-    return xa, xb
+    o = s0 + PAIR_STATES * n_stages
+    xc = state[o]
+    xd = state[o + 1]
+    for v in range(n_stages):
+        xa, xb, xc, xd = _stage(coef, c0 + PAIR_COEFS * v, state, s0 + PAIR_STATES * v,
+                                xa, xb, xc, xd)
+    state[o] = xa
+    state[o + 1] = xb
+    return xc, xd
 
 
 def weight_causal(name: str, signal, sample_rate_hz: float) -> np.ndarray:

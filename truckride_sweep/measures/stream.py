@@ -21,8 +21,8 @@ from truckride_sweep.core.jitcache import refresh_cache_of
 from truckride_sweep.core.pointers import data_pointer
 from truckride_sweep.measures.filters import (
     PAIR_COEFS,
-    PAIR_STATES,
     pair_coefficients,
+    pair_state_size,
     sos_pair_step_at,
     weighting_coefficients,
 )
@@ -37,6 +37,7 @@ __all__ = [
     "statistics",
     "stream_close",
     "stream_count",
+    "stream_flush_pair",
     "stream_force",
     "stream_layout",
     "stream_patch",
@@ -50,10 +51,10 @@ LAY_FORCE_BASE = 2  # index in ``acc`` of force channel 0's block
 LAY_SIGNAL_BASE = 3  # index in ``acc`` of signal pair 0's block
 LAY_HEADER = 4
 #: Signal channels 2 p and 2 p + 1 are pair p, advanced together (`stream_signal_pair`; an odd
-#: last channel has an idle partner fed zeros). Per pair, at ``LAY_HEADER + 3 p``: first
-#: section of its interleaved filter coefficients in ``coef`` (`filters.pair_coefficients`,
-#: `PAIR_COEFS` per section), first state section in ``acc`` (section k's states at
-#: 4 (s0 + k)), number of sections (0: neither channel weighted).
+#: last channel has an idle partner fed zeros). Per pair, at ``LAY_HEADER + 3 p``: index in
+#: ``coef`` of its filter coefficients (`filters.pair_coefficients`), index in ``acc`` of its
+#: filter states (`filters.pair_state_size`), number of filter stages (at least 1: an
+#: unweighted channel's filter is an identity).
 LAY_PER_PAIR = 3
 
 # Accumulator ``acc`` (float64): the window sample count (set by `stream_close`), then the
@@ -190,24 +191,37 @@ def stream_patch(acc, lay, j, patch, in_window):
 
 
 @njit(nogil=True, cache=True, inline="always")
-def stream_signal_pair(acc, lay, coef, p, xa, xb, in_window):
-    """Advance signal pair `p` (channels 2 p and 2 p + 1) by one sample each, `xa` and `xb`;
-    return their weighted values.
+def stream_signal_pair(acc, lay, coef, p, xa, xb, k, k0):
+    """Advance signal pair `p` (channels 2 p and 2 p + 1) by sample `k` of each, `xa` and `xb`,
+    in a stream whose metric window starts at sample `k0`; return their weighted values of
+    sample k - 1 (the filters' outputs come a sample late, `filters.sos_pair_step_at`; after
+    the last sample, `stream_flush_pair` gives its values).
 
-    The channels' weighting filters (`measures.filters.sos_pair_step_at`, states in ``acc``)
-    advance at every sample from the first, run-in included; the sums of x^2, y^2 and y^4
-    (rms, weighted rms, VDV) take only samples of the metric window. An unweighted channel
-    returns its sample (its lane's sections pass it through). The idle partner of an odd last
-    channel is fed 0. No validation.
+    The channels' weighting filters (states in ``acc``) advance at every sample from the
+    first, run-in included; the sums of x^2, y^2 and y^4 (rms, weighted rms, VDV) take only
+    samples of the metric window. An unweighted channel returns its sample (its lane's
+    sections pass it through). The idle partner of an odd last channel is fed 0. No
+    validation.
     """
     h = LAY_HEADER + LAY_PER_PAIR * p
-    n_sec = lay[h + 2]
-    ya = xa
-    yb = xb
-    if n_sec > 0:
-        ya, yb = sos_pair_step_at(coef, lay[h], acc, lay[h + 1], n_sec, xa, xb)
-    if in_window:
+    ya, yb = sos_pair_step_at(coef, lay[h], acc, lay[h + 1], lay[h + 2], xa, xb)
+    if k > k0:
         _add_squares_pair(acc, lay[LAY_SIGNAL_BASE] + PAIR_SLOTS * p, xa, xb, ya, yb)
+    elif k == k0:
+        # y is of sample k0 - 1, outside the window; adding 0 leaves a sum as it is
+        _add_squares_pair(acc, lay[LAY_SIGNAL_BASE] + PAIR_SLOTS * p, xa, xb, 0.0, 0.0)
+    return ya, yb
+
+
+@njit(nogil=True, cache=True, inline="always")
+def stream_flush_pair(acc, lay, coef, p, n_samples, k0):
+    """After the last of `n_samples` samples (0 .. n_samples - 1) of signal pair `p`, return
+    its weighted values of that sample and add them to the window's sums (if it is in the
+    window that starts at sample `k0`). Ends the pair's filters. No validation."""
+    h = LAY_HEADER + LAY_PER_PAIR * p
+    ya, yb = sos_pair_step_at(coef, lay[h], acc, lay[h + 1], lay[h + 2], 0.0, 0.0)
+    if n_samples > k0 and n_samples > 0:
+        _add_squares_pair(acc, lay[LAY_SIGNAL_BASE] + PAIR_SLOTS * p, 0.0, 0.0, ya, yb)
     return ya, yb
 
 
@@ -224,14 +238,22 @@ def _replay(acc, lay, coef, forces, patches, signals, window_start, weighted):
         for p in range(n_pairs(n_signal)):
             i = 2 * p
             xb = signals[i + 1, k] if i + 1 < n_signal else 0.0
-            ya, yb = stream_signal_pair(a, ly, c, p, signals[i, k], xb, in_window)
-            weighted[i, k] = ya
-            if i + 1 < n_signal:
-                weighted[i + 1, k] = yb
+            ya, yb = stream_signal_pair(a, ly, c, p, signals[i, k], xb, k, window_start)
+            if k > 0:
+                weighted[i, k - 1] = ya
+                if i + 1 < n_signal:
+                    weighted[i + 1, k - 1] = yb
         for j in range(n_force):
             stream_force(a, ly, j, forces[j, k], in_window)
             stream_patch(a, ly, j, patches[j, k], in_window)
         stream_count(a, ly, k, window_start)
+    for p in range(n_pairs(n_signal)):
+        i = 2 * p
+        ya, yb = stream_flush_pair(a, ly, c, p, n, window_start)
+        if n > 0:
+            weighted[i, n - 1] = ya
+            if i + 1 < n_signal:
+                weighted[i + 1, n - 1] = yb
     stream_close(a, n, window_start)
 
 
@@ -250,8 +272,8 @@ class StreamLayout:
     lay : ndarray
         int64 layout vector (read-only) the helpers take.
     coef : ndarray
-        float64 filter coefficients of every signal pair, the two channels' sections
-        interleaved (`filters.pair_coefficients`; read-only).
+        float64 filter coefficients of every signal pair, the two channels' sections laid
+        out in stages of four lanes (`filters.pair_coefficients`; read-only).
     size : int
         Length of an accumulator array.
     """
@@ -320,26 +342,28 @@ def stream_layout(forces: tuple[str, ...], signals: tuple[tuple[str, str | None]
     # Pairs 16-byte aligned (numpy aligns an array's start so): no load spans two cache lines.
     signal_base += signal_base % 2
     state_base = signal_base + PAIR_SLOTS * n_pair
-    state_base += -state_base % PAIR_STATES
+    state_base += -state_base % 4
     lay = np.zeros(LAY_HEADER + LAY_PER_PAIR * n_pair, dtype=np.int64)
     lay[LAY_N_FORCE] = len(forces)
     lay[LAY_N_SIGNAL] = len(signals)
     lay[LAY_FORCE_BASE] = force_base
     lay[LAY_SIGNAL_BASE] = signal_base
-    coef_section = 0
-    state_section = state_base // PAIR_STATES
+    coef_at = 0
+    state_at = state_base
     for p, c in enumerate(pair_coef):
         h = LAY_HEADER + LAY_PER_PAIR * p
-        n_sec = c.size // PAIR_COEFS
-        if n_sec:
-            lay[h], lay[h + 1], lay[h + 2] = coef_section, state_section, n_sec
-            coef_section += n_sec
-            state_section += n_sec
-    coef = np.concatenate(pair_coef) if coef_section else np.zeros(PAIR_COEFS)
+        n_stages = c.size // PAIR_COEFS
+        lay[h], lay[h + 1], lay[h + 2] = coef_at, state_at, n_stages
+        coef_at += c.size
+        # the next pair's states at a multiple of four floats (as the first), so that where
+        # the array is 32-byte aligned no load of four lanes spans two cache lines
+        state_at += pair_state_size(n_stages)
+        state_at += -state_at % 4
+    coef = np.concatenate(pair_coef) if pair_coef else np.zeros(PAIR_COEFS)
     lay.setflags(write=False)
     coef.setflags(write=False)
     return StreamLayout(forces=tuple(forces), signals=tuple(signals), sample_rate_hz=fs,
-                        lay=lay, coef=coef, size=PAIR_STATES * state_section)
+                        lay=lay, coef=coef, size=state_at)
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from truckride_sweep.measures.stream import (
     n_pairs,
     stream_close,
     stream_count,
+    stream_flush_pair,
     stream_force,
     stream_patch,
     stream_signal_pair,
@@ -601,6 +602,7 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     step = 0
     i_rec = 0
     to_record = 0
+    recorded_last = False
     to_resync = 0
     # The four RK4 stages share one call site of `_rhs` (stage = 0 .. 3), so that the
     # right-hand side is compiled once, not four times: a quarter of the code (it then fits
@@ -714,11 +716,12 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
             i = 2 * p
             xa = _mix_sum(msp, mjp, mvp, dy, n_q, i)
             xb = _mix_sum(msp, mjp, mvp, dy, n_q, i + 1) if i + 1 < n_signal else 0.0
-            wa, wb = stream_signal_pair(sa, sl, sc, p, xa, xb, in_window)
-            if recording:
-                rec[w0 + i, i_rec] = wa
+            # The weighted values are the previous step's (`stream_signal_pair`).
+            wa, wb = stream_signal_pair(sa, sl, sc, p, xa, xb, step, window_start)
+            if recorded_last:
+                rec[w0 + i, i_rec - 1] = wa
                 if i + 1 < n_signal:
-                    rec[w0 + i + 1, i_rec] = wb
+                    rec[w0 + i + 1, i_rec - 1] = wb
         if n_force > 0:
             for s in range(n_ts):
                 stream_force(sa, sl, s, force[s], in_window)
@@ -747,6 +750,7 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
             for i in range(n_y):
                 rec[s0 + i, i_rec] = y[i]
             i_rec += 1
+        recorded_last = recording
         if step == n_steps:
             break
 
@@ -768,7 +772,14 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     keep_alive((y, yt, dy, ysum, force, centre, sin_a, defl, pres, cw, sw, cwm, swm, ch, sh,
                 u0, dr0, um, drm, er_i, er_f, tr_i, tr_f, mix_j, mix_v, mix_s))
     # A finished run streamed steps 0 .. n_steps; a stopped one those before its last step.
-    stream_close(sa, step + 1 if status == STATUS_OK else step, window_start)
+    n_streamed = step + 1 if status == STATUS_OK else step
+    for p in range(n_pairs(n_signal)):
+        wa, wb = stream_flush_pair(sa, sl, sc, p, n_streamed, window_start)
+        if recorded_last:
+            rec[w0 + 2 * p, i_rec - 1] = wa
+            if 2 * p + 1 < n_signal:
+                rec[w0 + 2 * p + 1, i_rec - 1] = wb
+    stream_close(sa, n_streamed, window_start)
     return rec, status, step, index, value
 
 

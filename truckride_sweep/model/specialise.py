@@ -50,7 +50,7 @@ KERNEL_VARIANTS = ("general", "specialised")
 #: each set calls one compiled copy, which bounds the compile time near 7 s.
 INLINE_MAX_SETS = 5
 #: Bump when the generator's output changes for the same structure.
-_GENERATOR_VERSION = 1
+_GENERATOR_VERSION = 2
 
 
 def kernel_cache_dir() -> Path:
@@ -270,10 +270,10 @@ def _stream_source(structure: tuple) -> str:
             out.append(f"{lane} = 0.0")
             out += [f"{lane} += mvp[{first[i] + m}] * dy[{n_q + j}]"
                     for m, j in enumerate(rows[i])]
-        out += [f"wa, wb = stream_signal_pair(sa, LAY, sc, {p}, xa, xb, in_window)",
-                "if recording:", f"    rec[w0 + {2 * p}, i_rec] = wa"]
+        out += [f"wa, wb = stream_signal_pair(sa, LAY, sc, {p}, xa, xb, step, window_start)",
+                "if recorded_last:", f"    rec[w0 + {2 * p}, i_rec - 1] = wa"]
         if 2 * p + 1 < n_signal:
-            out.append(f"    rec[w0 + {2 * p + 1}, i_rec] = wb")
+            out.append(f"    rec[w0 + {2 * p + 1}, i_rec - 1] = wb")
     patch = tire_model == k.TIRE_FOOTPRINT
     if lay[k.LAY_N_FORCE] > 0:
         for t in range(n_ts):
@@ -309,7 +309,6 @@ def integrate_source(structure: tuple) -> str:
         "        _rhs(src, ": "        _rhs_s(src, ",
         # read only by the streaming block, which is replaced
         "    n_force = lay[LAY_N_FORCE]\n": "",
-        "    sl = data_pointer(lay)\n": "",
         "    # A point tire has no patch (its length is 0): its stream skips it.\n"
         "    patch = tire_model == TIRE_FOOTPRINT\n": "",
     }
