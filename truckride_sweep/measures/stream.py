@@ -33,6 +33,7 @@ __all__ = [
     "SignalStats",
     "StreamLayout",
     "n_pairs",
+    "put_weighted_pair",
     "replay",
     "statistics",
     "stream_close",
@@ -81,6 +82,9 @@ FORCE_SLOTS = 20
 #: of x^2, y^2, y^4 (y the weighted signal), then their compensated totals.
 (S_QX2, S_QY2, S_QY4, S_X2, S_CX2, S_Y2, S_CY2, S_Y4, S_CY4) = range(9)
 PAIR_SLOTS = 18
+#: Each pair's filter states start at a multiple of four floats, so that where the array is
+#: 32-byte aligned no load of four lanes spans two cache lines.
+_STATE_ALIGN = 4
 
 
 @njit(nogil=True, cache=True, inline="always")
@@ -217,12 +221,22 @@ def stream_signal_pair(acc, lay, coef, p, xa, xb, k, k0):
 def stream_flush_pair(acc, lay, coef, p, n_samples, k0):
     """After the last of `n_samples` samples (0 .. n_samples - 1) of signal pair `p`, return
     its weighted values of that sample and add them to the window's sums (if it is in the
-    window that starts at sample `k0`). Ends the pair's filters. No validation."""
+    window that starts at sample `k0` >= 0). Ends the pair's filters. No validation."""
     h = LAY_HEADER + LAY_PER_PAIR * p
     ya, yb = sos_pair_step_at(coef, lay[h], acc, lay[h + 1], lay[h + 2], 0.0, 0.0)
-    if n_samples > k0 and n_samples > 0:
+    if n_samples > k0:
         _add_squares_pair(acc, lay[LAY_SIGNAL_BASE] + PAIR_SLOTS * p, 0.0, 0.0, ya, yb)
     return ya, yb
+
+
+@njit(nogil=True, cache=True, inline="always")
+def put_weighted_pair(out, row, col, p, n_signal, ya, yb):
+    """Write signal pair `p`'s weighted values into column `col` of `out`, rows ``row + 2 p``
+    and ``row + 2 p + 1`` (the second only if that channel exists: not an idle partner)."""
+    i = 2 * p
+    out[row + i, col] = ya
+    if i + 1 < n_signal:
+        out[row + i + 1, col] = yb
 
 
 @njit(nogil=True, cache=True)
@@ -240,20 +254,15 @@ def _replay(acc, lay, coef, forces, patches, signals, window_start, weighted):
             xb = signals[i + 1, k] if i + 1 < n_signal else 0.0
             ya, yb = stream_signal_pair(a, ly, c, p, signals[i, k], xb, k, window_start)
             if k > 0:
-                weighted[i, k - 1] = ya
-                if i + 1 < n_signal:
-                    weighted[i + 1, k - 1] = yb
+                put_weighted_pair(weighted, 0, k - 1, p, n_signal, ya, yb)
         for j in range(n_force):
             stream_force(a, ly, j, forces[j, k], in_window)
             stream_patch(a, ly, j, patches[j, k], in_window)
         stream_count(a, ly, k, window_start)
     for p in range(n_pairs(n_signal)):
-        i = 2 * p
         ya, yb = stream_flush_pair(a, ly, c, p, n, window_start)
         if n > 0:
-            weighted[i, n - 1] = ya
-            if i + 1 < n_signal:
-                weighted[i + 1, n - 1] = yb
+            put_weighted_pair(weighted, 0, n - 1, p, n_signal, ya, yb)
     stream_close(a, n, window_start)
 
 
@@ -342,7 +351,7 @@ def stream_layout(forces: tuple[str, ...], signals: tuple[tuple[str, str | None]
     # Pairs 16-byte aligned (numpy aligns an array's start so): no load spans two cache lines.
     signal_base += signal_base % 2
     state_base = signal_base + PAIR_SLOTS * n_pair
-    state_base += -state_base % 4
+    state_base += -state_base % _STATE_ALIGN
     lay = np.zeros(LAY_HEADER + LAY_PER_PAIR * n_pair, dtype=np.int64)
     lay[LAY_N_FORCE] = len(forces)
     lay[LAY_N_SIGNAL] = len(signals)
@@ -355,10 +364,8 @@ def stream_layout(forces: tuple[str, ...], signals: tuple[tuple[str, str | None]
         n_stages = c.size // PAIR_COEFS
         lay[h], lay[h + 1], lay[h + 2] = coef_at, state_at, n_stages
         coef_at += c.size
-        # the next pair's states at a multiple of four floats (as the first), so that where
-        # the array is 32-byte aligned no load of four lanes spans two cache lines
         state_at += pair_state_size(n_stages)
-        state_at += -state_at % 4
+        state_at += -state_at % _STATE_ALIGN
     coef = np.concatenate(pair_coef) if pair_coef else np.zeros(PAIR_COEFS)
     lay.setflags(write=False)
     coef.setflags(write=False)

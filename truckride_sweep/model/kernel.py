@@ -18,6 +18,7 @@ from truckride_sweep.measures.stream import (
     LAY_N_FORCE,
     LAY_N_SIGNAL,
     n_pairs,
+    put_weighted_pair,
     stream_close,
     stream_count,
     stream_flush_pair,
@@ -719,9 +720,7 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
             # The weighted values are the previous step's (`stream_signal_pair`).
             wa, wb = stream_signal_pair(sa, sl, sc, p, xa, xb, step, window_start)
             if recorded_last:
-                rec[w0 + i, i_rec - 1] = wa
-                if i + 1 < n_signal:
-                    rec[w0 + i + 1, i_rec - 1] = wb
+                put_weighted_pair(rec, w0, i_rec - 1, p, n_signal, wa, wb)
         if n_force > 0:
             for s in range(n_ts):
                 stream_force(sa, sl, s, force[s], in_window)
@@ -776,9 +775,7 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     for p in range(n_pairs(n_signal)):
         wa, wb = stream_flush_pair(sa, sl, sc, p, n_streamed, window_start)
         if recorded_last:
-            rec[w0 + 2 * p, i_rec - 1] = wa
-            if 2 * p + 1 < n_signal:
-                rec[w0 + 2 * p + 1, i_rec - 1] = wb
+            put_weighted_pair(rec, w0, i_rec - 1, p, n_signal, wa, wb)
     stream_close(sa, n_streamed, window_start)
     return rec, status, step, index, value
 

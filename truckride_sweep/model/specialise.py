@@ -271,9 +271,8 @@ def _stream_source(structure: tuple) -> str:
             out += [f"{lane} += mvp[{first[i] + m}] * dy[{n_q + j}]"
                     for m, j in enumerate(rows[i])]
         out += [f"wa, wb = stream_signal_pair(sa, LAY, sc, {p}, xa, xb, step, window_start)",
-                "if recorded_last:", f"    rec[w0 + {2 * p}, i_rec - 1] = wa"]
-        if 2 * p + 1 < n_signal:
-            out.append(f"    rec[w0 + {2 * p + 1}, i_rec - 1] = wb")
+                "if recorded_last:",
+                f"    put_weighted_pair(rec, w0, i_rec - 1, {p}, {n_signal}, wa, wb)"]
     patch = tire_model == k.TIRE_FOOTPRINT
     if lay[k.LAY_N_FORCE] > 0:
         for t in range(n_ts):

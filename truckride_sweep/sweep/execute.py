@@ -273,6 +273,12 @@ KERNEL_CHOICES = ("auto", "general", "specialised")
 SPECIALISE_MIN_STEPS = 2e8
 
 
+def job_steps(job: dict[str, Any]) -> float:
+    """RK4 steps of a planned job: its simulated seconds (run-in included) over its time step
+    (0 for a job that does not say how long it runs)."""
+    return float(job.get("simulated_s") or 0.0) / float(job["dt_s"])
+
+
 def assign_kernels(jobs: list[dict[str, Any]], roads: dict[str, Any], choice: str, *,
                    min_steps: float = SPECIALISE_MIN_STEPS) -> tuple[list[dict[str, Any]], list]:
     """The jobs, those to run on a specialised kernel marked ``kernel_variant``, and the
@@ -296,8 +302,7 @@ def assign_kernels(jobs: list[dict[str, Any]], roads: dict[str, Any], choice: st
     to_compile = []
     for structure, members in by_structure.items():
         compiled = is_compiled(structure)
-        steps = sum(float(jobs[i].get("simulated_s") or 0.0) / float(jobs[i]["dt_s"])
-                    for i in members)
+        steps = sum(job_steps(jobs[i]) for i in members)
         if choice == "specialised" or compiled or steps >= min_steps:
             for i in members:
                 out[i] = {**jobs[i], "kernel_variant": "specialised"}
@@ -333,7 +338,7 @@ def phase_chunks(jobs: list[dict[str, Any]], max_steps: float = PHASE_STEPS):
     steps = 0.0
     for job in jobs:
         try:
-            n = float(job.get("simulated_s") or 0.0) / float(job["dt_s"])
+            n = job_steps(job)
         except (KeyError, TypeError, ValueError, ZeroDivisionError):
             n = max_steps  # a job without a known length goes alone (it fails in its run)
         if chunk and steps + n > max_steps:
