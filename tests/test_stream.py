@@ -222,6 +222,42 @@ def test_layout_is_generic_over_channels():
                                                           rel=REL)
 
 
+@pytest.mark.parametrize("n_window", [1, 3, 4, 127, 128, 129, 131, 3 * 128 + 7])
+def test_force_buffers_sum_every_sample_once(n_window):
+    """A force channel's samples are buffered and summed four at a time when the buffer of
+    `FOLD_SAMPLES` is full or the stream closes, the last n % 4 one by one: over windows that
+    end anywhere in a buffer and in a quad, every force and patch statistic equals numpy's of
+    the window (moments 1e-12 relative: sums of a few hundred terms; extremes and hop count
+    exactly), with the extremes and a hop placed in the last quad and the scalar rest, where
+    a sample summed twice or left out would show. The samples before the window (k0 = 5) are
+    not taken."""
+    k0 = 5
+    n = k0 + n_window
+    rng = np.random.default_rng(n_window)
+    forces = np.vstack([40e3 + 4e3 * rng.normal(size=n), 6e3 + 5e3 * rng.normal(size=n)])
+    forces[1, -1] = -10.0  # a hop in the last sample
+    forces[0, -1] = 90e3  # the maximum in the last sample
+    forces[0, max(n - 4, k0)] = 1e3  # the minimum in the last quad (or sample)
+    forces[:, :k0] = 1e9  # outside the window: must not count
+    patches = np.abs(rng.normal(size=(2, n)))
+    patches[:, :k0] = 1e3
+    layout = stream.stream_layout(("a", "b"), (("x", None),), 1000.0)
+    acc = layout.new_accumulator((40e3, 6e3))
+    stream.replay(layout, acc, forces, patches, rng.normal(size=(1, n)), k0)
+    fstats, _ = stream.statistics(layout, acc)
+    for j, name in enumerate(("a", "b")):
+        f, p, st = forces[j, k0:], patches[j, k0:], fstats[name]
+        assert st.mean_n == pytest.approx(f.mean(), rel=REL)
+        assert st.std_n == pytest.approx(f.std(), rel=1e-10)
+        if f.mean() > 0.0:
+            assert st.stress_factor == pytest.approx(np.mean(f**4) / f.mean() ** 4, rel=REL)
+        else:  # one sample, the hop: no stress factor of a mean force <= 0
+            assert math.isnan(st.stress_factor)
+        assert (st.max_n, st.min_n, st.hop_fraction) == (f.max(), f.min(), np.mean(f <= 0.0))
+        assert st.patch_mean_m == pytest.approx(p.mean(), rel=REL)
+        assert (st.patch_min_m, st.patch_max_m) == (p.min(), p.max())
+
+
 @njit(cache=False)
 def _plain_sum(values):
     total = 0.0
@@ -261,11 +297,11 @@ def test_compensated_sums_keep_a_long_window_exact():
 
 def _helpers_once(acc, lay, coef):
     ya, yb = stream.stream_signal_pair(acc, lay, coef, 0, 1.0, 0.5, 127, 0)
-    stream.stream_force(acc, lay, 0, 2.0, True)
-    stream.stream_patch(acc, lay, 0, 0.1, True)
+    stream.stream_force(acc, lay, 0, 2.0, 127, 0)
+    stream.stream_patch(acc, lay, 0, 0.1, 127, 0)
     stream.stream_count(acc, lay, 127, 0)
-    fa, fb = stream.stream_flush_pair(acc, lay, coef, 0, 128, 0)
-    stream.stream_close(acc, 128, 0)
+    fa, fb = stream.stream_flush_pair(acc, lay, coef, 0, 131, 0)
+    stream.stream_close(acc, lay, 131, 0)
     return ya + yb + fa + fb
 
 

@@ -1,7 +1,8 @@
 """Two- and four-lane float64 vectors for numba intrinsics: the LLVM pieces (load, store,
-pack, unpack, fused multiply-add of ``<2 x double>`` and ``<4 x double>``) with which
-`measures.filters` and `measures.stream` advance two channels with one instruction each (four
-lanes: two filter sections of each of the two channels).
+pack, unpack, fused multiply-add, maximum and minimum of ``<2 x double>`` and
+``<4 x double>``) with which `measures.filters` and `measures.stream` advance two channels
+with one instruction each (four lanes: two filter sections of each of the two channels) and
+sum a force channel's buffered samples four at a time.
 
 Why: numba's LLVM does not vectorise two channels advanced in lock step (they sit behind raw
 pointers it cannot prove apart), so the time loop ran the ISO 2631 filters and the signal sums
@@ -17,7 +18,8 @@ from llvmlite import ir
 from numba.core import cgutils, types
 
 __all__ = ["F64", "PAIR", "QUAD", "accepts", "data_address", "fma", "index_i64", "lane",
-           "load_pair", "load_quad", "pack", "pack_quad", "store_pair", "store_quad"]
+           "load_pair", "load_quad", "maxnum", "minnum", "pack", "pack_quad", "store_pair",
+           "store_quad"]
 
 F64 = ir.DoubleType()
 #: The LLVM type of two float64 lanes.
@@ -95,10 +97,24 @@ def lane(builder, v, k: int):
 def fma(builder, a, b, c):
     """a * b + c per lane of two or four lanes, rounded once (``llvm.fma``): the same on every
     machine, whatever the compiler's contraction of the surrounding code."""
-    vector = a.type
-    fn = cgutils.get_or_insert_function(builder.module, ir.FunctionType(vector, [vector] * 3),
-                                        f"llvm.fma.v{vector.count}f64")
-    return builder.call(fn, [a, b, c])
+    return builder.call(_intrinsic_of(builder, "fma", a.type, 3), [a, b, c])
+
+
+def _intrinsic_of(builder, name: str, ty, n_args: int):
+    suffix = f"v{ty.count}f64" if isinstance(ty, ir.VectorType) else "f64"
+    return cgutils.get_or_insert_function(
+        builder.module, ir.FunctionType(ty, [ty] * n_args), f"llvm.{name}.{suffix}")
+
+
+def maxnum(builder, a, b):
+    """The larger of a and b per lane (``llvm.maxnum``; scalars too): one instruction on
+    four lanes, where numba's ``max`` of two floats is a compare and a select per scalar."""
+    return builder.call(_intrinsic_of(builder, "maxnum", a.type, 2), [a, b])
+
+
+def minnum(builder, a, b):
+    """The smaller of a and b per lane (``llvm.minnum``; scalars too)."""
+    return builder.call(_intrinsic_of(builder, "minnum", a.type, 2), [a, b])
 
 
 def index_i64(context, builder, value, ty):

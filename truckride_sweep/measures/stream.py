@@ -12,8 +12,9 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from llvmlite import ir
 from numba import njit
-from numba.core import types
+from numba.core import cgutils, types
 from numba.extending import intrinsic
 
 from truckride_sweep.core import lanes
@@ -50,7 +51,8 @@ LAY_N_FORCE = 0  # number of force channels
 LAY_N_SIGNAL = 1  # number of signal channels
 LAY_FORCE_BASE = 2  # index in ``acc`` of force channel 0's block
 LAY_SIGNAL_BASE = 3  # index in ``acc`` of signal pair 0's block
-LAY_HEADER = 4
+LAY_SAMPLE_BASE = 4  # index in ``acc`` of force channel 0's buffer of samples
+LAY_HEADER = 5
 #: Signal channels 2 p and 2 p + 1 are pair p, advanced together (`stream_signal_pair`; an odd
 #: last channel has an idle partner fed zeros). Per pair, at ``LAY_HEADER + 3 p``: index in
 #: ``coef`` of its filter coefficients (`filters.pair_coefficients`), index in ``acc`` of its
@@ -58,16 +60,21 @@ LAY_HEADER = 4
 #: unweighted channel's filter is an identity).
 LAY_PER_PAIR = 3
 
-# Accumulator ``acc`` (float64): the window sample count (set by `stream_close`), then the
-# blocks, then the filter states.
+# Accumulator ``acc`` (float64): the window sample count (set by `stream_close`), whether
+# patches are streamed, then the blocks, the filter states and the force samples' buffers.
 ACC_COUNT = 0
-_ACC_HEADER = 1
+ACC_PATCH = 1  # 1.0: the force channels' patch lengths are streamed; 0.0: they are not
+_ACC_HEADER = 2
 #: Samples summed plainly before the partial sums are folded into the compensated totals:
 #: cascade summation, whose error does not grow with the window (a plain sum of 128 terms is
 #: exact to 128 eps; the totals are Kahan sums of the partials). It keeps the per-sample work
 #: to one add per sum. A power of two: the fold is due when the window's sample index, masked
-#: by FOLD_SAMPLES - 1, is all ones (no counter in memory).
+#: by FOLD_SAMPLES - 1, is all ones (no counter in memory). A force channel's samples (and
+#: its patch lengths) are buffered for as many samples and summed at the fold, four samples
+#: to an instruction (`_force_block`): its statistics cost one store a sample in the loop.
 FOLD_SAMPLES = 128
+#: Floats of a force channel's buffer: FOLD_SAMPLES forces, then as many patch lengths.
+SAMPLE_SLOTS = 2 * FOLD_SAMPLES
 #: Slots of a force channel's block. The force is scaled by a reference (``F_REF``, a run's
 #: static load: u = F / F_ref), and the first two moments are taken of u - 1, so that the
 #: variance of a force varying by a few per cent about its static load suffers no
@@ -82,8 +89,9 @@ FORCE_SLOTS = 20
 #: of x^2, y^2, y^4 (y the weighted signal), then their compensated totals.
 (S_QX2, S_QY2, S_QY4, S_X2, S_CX2, S_Y2, S_CY2, S_Y4, S_CY4) = range(9)
 PAIR_SLOTS = 18
-#: Each pair's filter states start at a multiple of four floats, so that where the array is
-#: 32-byte aligned no load of four lanes spans two cache lines.
+#: Each pair's filter states, and the force samples' buffers, start at a multiple of four
+#: floats, so that where the array is 32-byte aligned no load of four lanes spans two cache
+#: lines.
 _STATE_ALIGN = 4
 
 
@@ -125,6 +133,139 @@ def _add_squares_pair(typingctx, acc, b, xa, xb, ya, yb):
     return sig, codegen
 
 
+def _lane_sum(builder, v):
+    """(v0 + v1) + (v2 + v3) of four lanes: one order of rounding, on every machine."""
+    h = [lanes.lane(builder, v, k) for k in range(4)]
+    return builder.fadd(builder.fadd(h[0], h[1]), builder.fadd(h[2], h[3]))
+
+
+def _lane_reduce(builder, v, op):
+    """`op` (`lanes.maxnum` or `lanes.minnum`) over the four lanes of v."""
+    h = [lanes.lane(builder, v, k) for k in range(4)]
+    return op(builder, op(builder, h[0], h[1]), op(builder, h[2], h[3]))
+
+
+def _block_loop(builder, ap, buf, n4, init, update):
+    """Run ``update(x, values)`` over the ``n4`` quads of samples from ``ap[buf]`` (x: four
+    samples; values: the running four-lane vectors, one per entry of `init`, each starting at
+    that scalar in every lane); return the final vectors."""
+    slots = [cgutils.alloca_once_value(builder, ir.Constant(lanes.QUAD, [v] * 4))
+             for v in init]
+    with cgutils.for_range(builder, n4) as loop:
+        at = builder.add(buf, builder.mul(loop.index, ir.Constant(buf.type, 4)))
+        new = update(lanes.load_quad(builder, ap, at), [builder.load(s) for s in slots])
+        for slot, v in zip(slots, new, strict=True):
+            builder.store(v, slot)
+    return [builder.load(s) for s in slots]
+
+
+def _add_to(builder, ap, bi, slot, value, op=None):
+    """``ap[bi + slot] = ap[bi + slot] + value`` (or ``op(ap[bi + slot], value)``)."""
+    p = builder.gep(ap, [builder.add(bi, ir.Constant(bi.type, slot))])
+    old = builder.load(p)
+    builder.store(builder.fadd(old, value) if op is None else op(builder, old, value), p)
+
+
+@intrinsic
+def _force_quads(typingctx, acc, b, buf, n4):
+    """Add the statistics of the ``4 n4`` force samples at ``acc[buf:]`` to the partial sums,
+    extremes and hop count of the force block at ``acc[b:]`` (`stream_force`'s arithmetic on
+    four samples per instruction, the lanes then added in one order)."""
+    if not (lanes.accepts(acc) and all(isinstance(t, types.Integer) for t in (b, buf, n4))):
+        return None
+    sig = types.void(acc, b, buf, n4)
+
+    def codegen(context, builder, signature, args):
+        ty = signature.args
+        ap = lanes.data_address(context, builder, ty[0], args[0])
+        bi, fi, ni = (lanes.index_i64(context, builder, a, t)
+                      for a, t in zip(args[1:], ty[1:], strict=True))
+        inv = builder.load(builder.gep(ap, [builder.add(bi, ir.Constant(bi.type, F_INV_REF))]))
+        inv = lanes.pack_quad(builder, inv, inv, inv, inv)
+        one = ir.Constant(lanes.QUAD, [1.0] * 4)
+        zero = ir.Constant(lanes.QUAD, [0.0] * 4)
+
+        def update(f, v):
+            q1, q2, q4, hi, lo, hop = v
+            u = builder.fmul(f, inv)
+            d = builder.fsub(u, one)
+            u2 = builder.fmul(u, u)
+            hops = builder.select(builder.fcmp_ordered("<=", f, zero), one, zero)
+            return [builder.fadd(q1, d), lanes.fma(builder, d, d, q2),
+                    lanes.fma(builder, u2, u2, q4), lanes.maxnum(builder, hi, f),
+                    lanes.minnum(builder, lo, f), builder.fadd(hop, hops)]
+
+        q1, q2, q4, hi, lo, hop = _block_loop(builder, ap, fi, ni,
+                                              (0.0, 0.0, 0.0, -math.inf, math.inf, 0.0), update)
+        for slot, v in ((F_Q1, q1), (F_Q2, q2), (F_Q4, q4), (F_HOP, hop)):
+            _add_to(builder, ap, bi, slot, _lane_sum(builder, v))
+        _add_to(builder, ap, bi, F_MAX, _lane_reduce(builder, hi, lanes.maxnum), lanes.maxnum)
+        _add_to(builder, ap, bi, F_MIN, _lane_reduce(builder, lo, lanes.minnum), lanes.minnum)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _patch_quads(typingctx, acc, b, buf, n4):
+    """Add the ``4 n4`` patch lengths at ``acc[buf:]`` to the patch sum and extremes of the
+    force block at ``acc[b:]`` (`_force_quads`' form of `stream_patch`'s arithmetic)."""
+    if not (lanes.accepts(acc) and all(isinstance(t, types.Integer) for t in (b, buf, n4))):
+        return None
+    sig = types.void(acc, b, buf, n4)
+
+    def codegen(context, builder, signature, args):
+        ty = signature.args
+        ap = lanes.data_address(context, builder, ty[0], args[0])
+        bi, fi, ni = (lanes.index_i64(context, builder, a, t)
+                      for a, t in zip(args[1:], ty[1:], strict=True))
+
+        def update(x, v):
+            total, hi, lo = v
+            return [builder.fadd(total, x), lanes.maxnum(builder, hi, x),
+                    lanes.minnum(builder, lo, x)]
+
+        total, hi, lo = _block_loop(builder, ap, fi, ni, (0.0, -math.inf, math.inf), update)
+        _add_to(builder, ap, bi, F_QP, _lane_sum(builder, total))
+        _add_to(builder, ap, bi, F_PMAX, _lane_reduce(builder, hi, lanes.maxnum), lanes.maxnum)
+        _add_to(builder, ap, bi, F_PMIN, _lane_reduce(builder, lo, lanes.minnum), lanes.minnum)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(nogil=True, cache=True)
+def _force_blocks(acc, lay, n):
+    """Sum the first `n` buffered samples (1 .. FOLD_SAMPLES) of every force channel (and its
+    patch lengths, if streamed) into its block: four at a time (`_force_quads`), the last
+    ``n % 4`` one by one with the same arithmetic."""
+    n4 = n // 4
+    patch = acc[ACC_PATCH] != 0.0
+    for j in range(lay[LAY_N_FORCE]):
+        b = lay[LAY_FORCE_BASE] + FORCE_SLOTS * j
+        buf = lay[LAY_SAMPLE_BASE] + SAMPLE_SLOTS * j
+        _force_quads(acc, b, buf, n4)
+        for i in range(buf + 4 * n4, buf + n):
+            force = acc[i]
+            u = force * acc[b + F_INV_REF]
+            d = u - 1.0
+            acc[b + F_Q1] += d
+            acc[b + F_Q2] += d * d
+            u2 = u * u
+            acc[b + F_Q4] += u2 * u2
+            acc[b + F_MAX] = max(acc[b + F_MAX], force)
+            acc[b + F_MIN] = min(acc[b + F_MIN], force)
+            if force <= 0.0:
+                acc[b + F_HOP] += 1.0
+        if patch:
+            pb = buf + FOLD_SAMPLES
+            _patch_quads(acc, b, pb, n4)
+            for i in range(pb + 4 * n4, pb + n):
+                acc[b + F_QP] += acc[i]
+                acc[b + F_PMIN] = min(acc[b + F_PMIN], acc[i])
+                acc[b + F_PMAX] = max(acc[b + F_PMAX], acc[i])
+
+
 @njit(nogil=True, cache=True)
 def _fold(acc, lay):
     """Add every partial sum into its compensated total and restart the partial sums."""
@@ -149,49 +290,46 @@ def stream_count(acc, lay, k, k0):
     sample, after the channels): every `FOLD_SAMPLES` samples of the window the partial sums
     are folded into the totals. The count itself is `stream_close`'s."""
     if k >= k0 and ((k - k0) & (FOLD_SAMPLES - 1)) == FOLD_SAMPLES - 1:
+        _force_blocks(acc, lay, FOLD_SAMPLES)
         _fold(acc, lay)
 
 
 @njit(nogil=True, cache=True, inline="always")
-def stream_close(acc, n_samples, k0):
+def stream_close(acc, lay, n_samples, k0):
     """Close a stream of `n_samples` samples (0 .. n_samples - 1) whose metric window starts
-    at sample `k0`: record the window's sample count (the statistics divide by it)."""
-    acc[ACC_COUNT] = max(n_samples - k0, 0)
+    at sample `k0`: sum the force samples buffered since the last fold and record the
+    window's sample count (the statistics divide by it)."""
+    n_window = max(n_samples - k0, 0)
+    rest = n_window & (FOLD_SAMPLES - 1)
+    if rest > 0:
+        _force_blocks(acc, lay, rest)
+    acc[ACC_COUNT] = n_window
 
 
 @njit(nogil=True, cache=True, inline="always")
-def stream_force(acc, lay, j, force, in_window):
-    """Accumulate one sample of force channel `j` (N).
+def stream_force(acc, lay, j, force, k, k0):
+    """Take sample `k` of force channel `j` (N), in a stream whose metric window starts at
+    sample `k0`.
 
     Statistics of docs/model.md section 7: mean and variance (for DLC), fourth moment (road
     stress factor), maximum, minimum, hop count (force <= 0); its contact-patch length is
-    `stream_patch`'s. ``acc`` and ``lay`` are arrays or `data_pointer`s of them; no
-    validation.
+    `stream_patch`'s. A sample of the window is buffered, and summed with the buffer's others
+    at the fold (`stream_count`) or the close. ``acc`` and ``lay`` are arrays or
+    `data_pointer`s of them; no validation.
     """
-    if in_window:
-        b = lay[LAY_FORCE_BASE] + FORCE_SLOTS * j
-        u = force * acc[b + F_INV_REF]
-        d = u - 1.0
-        acc[b + F_Q1] += d
-        acc[b + F_Q2] += d * d
-        u2 = u * u
-        acc[b + F_Q4] += u2 * u2
-        acc[b + F_MAX] = max(acc[b + F_MAX], force)
-        acc[b + F_MIN] = min(acc[b + F_MIN], force)
-        if force <= 0.0:
-            acc[b + F_HOP] += 1.0
+    if k >= k0:
+        acc[lay[LAY_SAMPLE_BASE] + SAMPLE_SLOTS * j + ((k - k0) & (FOLD_SAMPLES - 1))] = force
 
 
 @njit(nogil=True, cache=True, inline="always")
-def stream_patch(acc, lay, j, patch, in_window):
-    """Accumulate one sample of force channel `j`'s contact-patch length (m): mean, minimum,
-    maximum. A stream without patches (point tires: length 0 at every sample) skips it, its
-    accumulator made with ``patch=False`` (`StreamLayout.new_accumulator`)."""
-    if in_window:
-        b = lay[LAY_FORCE_BASE] + FORCE_SLOTS * j
-        acc[b + F_QP] += patch
-        acc[b + F_PMIN] = min(acc[b + F_PMIN], patch)
-        acc[b + F_PMAX] = max(acc[b + F_PMAX], patch)
+def stream_patch(acc, lay, j, patch, k, k0):
+    """Take sample `k` of force channel `j`'s contact-patch length (m): mean, minimum,
+    maximum (buffered as `stream_force`'s). A stream without patches (point tires: length 0
+    at every sample) skips it, its accumulator made with ``patch=False``
+    (`StreamLayout.new_accumulator`)."""
+    if k >= k0:
+        acc[lay[LAY_SAMPLE_BASE] + SAMPLE_SLOTS * j + FOLD_SAMPLES
+            + ((k - k0) & (FOLD_SAMPLES - 1))] = patch
 
 
 @njit(nogil=True, cache=True, inline="always")
@@ -248,7 +386,6 @@ def _replay(acc, lay, coef, forces, patches, signals, window_start, weighted):
     n_signal = lay[LAY_N_SIGNAL]
     n = forces.shape[1] if n_force > 0 else signals.shape[1]
     for k in range(n):
-        in_window = k >= window_start
         for p in range(n_pairs(n_signal)):
             i = 2 * p
             xb = signals[i + 1, k] if i + 1 < n_signal else 0.0
@@ -256,14 +393,14 @@ def _replay(acc, lay, coef, forces, patches, signals, window_start, weighted):
             if k > 0:
                 put_weighted_pair(weighted, 0, k - 1, p, n_signal, ya, yb)
         for j in range(n_force):
-            stream_force(a, ly, j, forces[j, k], in_window)
-            stream_patch(a, ly, j, patches[j, k], in_window)
+            stream_force(a, ly, j, forces[j, k], k, window_start)
+            stream_patch(a, ly, j, patches[j, k], k, window_start)
         stream_count(a, ly, k, window_start)
     for p in range(n_pairs(n_signal)):
         ya, yb = stream_flush_pair(a, ly, c, p, n, window_start)
         if n > 0:
             put_weighted_pair(weighted, 0, n - 1, p, n_signal, ya, yb)
-    stream_close(a, n, window_start)
+    stream_close(a, ly, n, window_start)
 
 
 @dataclass(frozen=True)
@@ -303,6 +440,7 @@ class StreamLayout:
         start, and stay, at those of a patch of length 0 at every sample (a point tire's).
         """
         acc = np.zeros(self.size)
+        acc[ACC_PATCH] = 1.0 if patch else 0.0
         base = int(self.lay[LAY_FORCE_BASE])
         for j in range(len(self.forces)):
             ref = 1.0 if force_ref_n is None else float(force_ref_n[j])
@@ -366,11 +504,13 @@ def stream_layout(forces: tuple[str, ...], signals: tuple[tuple[str, str | None]
         coef_at += c.size
         state_at += pair_state_size(n_stages)
         state_at += -state_at % _STATE_ALIGN
+    lay[LAY_SAMPLE_BASE] = state_at
+    size = state_at + SAMPLE_SLOTS * len(forces)
     coef = np.concatenate(pair_coef) if pair_coef else np.zeros(PAIR_COEFS)
     lay.setflags(write=False)
     coef.setflags(write=False)
     return StreamLayout(forces=tuple(forces), signals=tuple(signals), sample_rate_hz=fs,
-                        lay=lay, coef=coef, size=state_at)
+                        lay=lay, coef=coef, size=size)
 
 
 @dataclass(frozen=True)

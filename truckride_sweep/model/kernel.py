@@ -705,7 +705,6 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 rec[:, i_rec:] = np.nan
             break
 
-        in_window = step >= window_start
         recording = False
         if n_rec > 0:
             if to_record == 0:
@@ -723,21 +722,22 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 put_weighted_pair(rec, w0, i_rec - 1, p, n_signal, wa, wb)
         if n_force > 0:
             for s in range(n_ts):
-                stream_force(sa, sl, s, force[s], in_window)
+                stream_force(sa, sl, s, force[s], step, window_start)
                 if patch:
                     stream_patch(sa, sl, s, 2.0 * trfp[TR_WIDTH_F * s + TS_R] * sin_a[s],
-                                 in_window)
+                                 step, window_start)
             for g in range(n_grp):
                 fg = 0.0
                 for s in range(gp[2 * g], gp[2 * g] + gp[2 * g + 1]):
                     fg += force[s]
-                stream_force(sa, sl, n_ts + g, fg, in_window)
+                stream_force(sa, sl, n_ts + g, fg, step, window_start)
                 if patch:
                     # The patch of a summed channel: the mean of its sets' (2 R sin(alpha)).
                     pg = 0.0
                     for s in range(gp[2 * g], gp[2 * g] + gp[2 * g + 1]):
                         pg += trfp[TR_WIDTH_F * s + TS_R] * sin_a[s]
-                    stream_patch(sa, sl, n_ts + g, 2.0 * pg / gp[2 * g + 1], in_window)
+                    stream_patch(sa, sl, n_ts + g, 2.0 * pg / gp[2 * g + 1], step,
+                                 window_start)
         stream_count(sa, sl, step, window_start)
         if recording:
             rec[0, i_rec] = t
@@ -776,7 +776,7 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
         wa, wb = stream_flush_pair(sa, sl, sc, p, n_streamed, window_start)
         if recorded_last:
             put_weighted_pair(rec, w0, i_rec - 1, p, n_signal, wa, wb)
-    stream_close(sa, n_streamed, window_start)
+    stream_close(sa, sl, n_streamed, window_start)
     return rec, status, step, index, value
 
 

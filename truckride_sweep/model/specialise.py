@@ -276,19 +276,20 @@ def _stream_source(structure: tuple) -> str:
     patch = tire_model == k.TIRE_FOOTPRINT
     if lay[k.LAY_N_FORCE] > 0:
         for t in range(n_ts):
-            out.append(f"stream_force(sa, LAY, {t}, force[{t}], in_window)")
+            out.append(f"stream_force(sa, LAY, {t}, force[{t}], step, window_start)")
             if patch:
-                out.append(f"stream_patch(sa, LAY, {t}, "
-                           f"2.0 * trfp[{k.TR_WIDTH_F * t + k.TS_R}] * sin_a[{t}], in_window)")
+                out.append(f"stream_patch(sa, LAY, {t}, 2.0 * trfp[{k.TR_WIDTH_F * t + k.TS_R}]"
+                           f" * sin_a[{t}], step, window_start)")
         for g, (first_set, count) in enumerate(groups):
             out += ["fg = 0.0", "pg = 0.0"] if patch else ["fg = 0.0"]
             for t in range(first_set, first_set + count):
                 out.append(f"fg += force[{t}]")
                 if patch:
                     out.append(f"pg += trfp[{k.TR_WIDTH_F * t + k.TS_R}] * sin_a[{t}]")
-            out.append(f"stream_force(sa, LAY, {n_ts + g}, fg, in_window)")
+            out.append(f"stream_force(sa, LAY, {n_ts + g}, fg, step, window_start)")
             if patch:
-                out.append(f"stream_patch(sa, LAY, {n_ts + g}, 2.0 * pg / {count}, in_window)")
+                out.append(f"stream_patch(sa, LAY, {n_ts + g}, 2.0 * pg / {count}, step, "
+                           "window_start)")
     out.append("stream_count(sa, LAY, step, window_start)")
     return "".join(f"        {line}\n" for line in out)
 
