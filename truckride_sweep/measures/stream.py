@@ -546,7 +546,9 @@ def statistics(layout: StreamLayout, acc: np.ndarray) -> tuple[dict[str, ForceSt
     x^2 / n), weighted rms the same of y, VDV = (sum y^4 / fs)^(1/4) (rectangle rule). An
     unweighted signal has NaN weighted statistics.
     """
-    acc = acc.tolist()  # Python floats: element access without numpy scalars
+    # Python floats: element access without numpy scalars (the sample buffers, at the end,
+    # are not read)
+    acc = acc[:int(layout.lay[LAY_SAMPLE_BASE])].tolist()
     n = acc[ACC_COUNT]
 
     def total(b: int, q: int, t: int, stride: int = 1) -> float:
