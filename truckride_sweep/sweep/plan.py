@@ -60,12 +60,17 @@ RANDOM_COLUMNS: tuple[str, ...] = ("replicate", "road_seed", "road_ref")
 #: Rough cost model of one job, used only for the run-time estimate of `sweep plan` and the
 #: automatic batch size: kernel seconds per RK4 step and tire set (the contact search and the
 #: force elements scale with the axles), per step for the measures, and per job (simulate's
-#: set-up and the sweep's bookkeeping). Figures of benchmarks/bench_kernel.py on the 2-core
-#: development machine (README, "Benchmarks"): thesis truck (2 tire sets) 1.0 and 0.46 us per
-#: step on the foot-print and point tires, five-axle tractor-semitrailer 2.8 us foot-print.
-S_PER_STEP_PER_SET = {"footprint": 0.5e-6, "point": 0.23e-6}
-S_PER_SAMPLE_MEASURES = 0.04e-6
-S_PER_JOB = 1e-3
+#: set-up and the sweep's bookkeeping). The general kernel's figures of
+#: benchmarks/bench_kernel.py on the 2-core development machine (README, "Benchmarks"; the
+#: specialised kernel is faster): thesis truck (2 tire sets) 0.49-0.54 and 0.21-0.24 us per
+#: step on the foot-print and point tires, the streamed measures 0.02 us more, five-axle
+#: tractor-semitrailer 1.38-1.48 us foot-print; a sweep job's Python and its share of its
+#: part's writing about 0.5 ms. An estimate twice too long, as the figures of an older kernel
+#: were, halves the automatic batches (`execute.default_batch_size`) and doubles the parts
+#: written, read back and scanned: 3 % of a 600-job sweep of 13 ms jobs, measured.
+S_PER_STEP_PER_SET = {"footprint": 0.27e-6, "point": 0.11e-6}
+S_PER_SAMPLE_MEASURES = 0.02e-6
+S_PER_JOB = 0.5e-3
 
 
 @dataclass
