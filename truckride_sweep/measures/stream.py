@@ -166,72 +166,73 @@ def _add_to(builder, ap, bi, slot, value, op=None):
     builder.store(builder.fadd(old, value) if op is None else op(builder, old, value), p)
 
 
-@intrinsic
-def _force_quads(typingctx, acc, b, buf, n4):
-    """Add the statistics of the ``4 n4`` force samples at ``acc[buf:]`` to the partial sums,
-    extremes and hop count of the force block at ``acc[b:]`` (`stream_force`'s arithmetic on
-    four samples per instruction, the lanes then added in one order)."""
+def _block_signature(acc, b, buf, n4, emit):
+    """Typing of a block intrinsic ``f(acc, b, buf, n4)`` (`_force_quads`, `_patch_quads`):
+    its signature and codegen, which calls ``emit(builder, ap, bi, fi, ni)`` with the float64*
+    of `acc` and the three indices as i64; None for arguments it does not take."""
     if not (lanes.accepts(acc) and all(isinstance(t, types.Integer) for t in (b, buf, n4))):
         return None
-    sig = types.void(acc, b, buf, n4)
 
     def codegen(context, builder, signature, args):
         ty = signature.args
         ap = lanes.data_address(context, builder, ty[0], args[0])
-        bi, fi, ni = (lanes.index_i64(context, builder, a, t)
-                      for a, t in zip(args[1:], ty[1:], strict=True))
-        inv = builder.load(builder.gep(ap, [builder.add(bi, ir.Constant(bi.type, F_INV_REF))]))
-        inv = lanes.pack_quad(builder, inv, inv, inv, inv)
-        one = ir.Constant(lanes.QUAD, [1.0] * 4)
-        zero = ir.Constant(lanes.QUAD, [0.0] * 4)
-
-        def update(f, v):
-            q1, q2, q4, hi, lo, hop = v
-            u = builder.fmul(f, inv)
-            d = builder.fsub(u, one)
-            u2 = builder.fmul(u, u)
-            hops = builder.select(builder.fcmp_ordered("<=", f, zero), one, zero)
-            return [builder.fadd(q1, d), lanes.fma(builder, d, d, q2),
-                    lanes.fma(builder, u2, u2, q4), lanes.maxnum(builder, hi, f),
-                    lanes.minnum(builder, lo, f), builder.fadd(hop, hops)]
-
-        q1, q2, q4, hi, lo, hop = _block_loop(builder, ap, fi, ni,
-                                              (0.0, 0.0, 0.0, -math.inf, math.inf, 0.0), update)
-        for slot, v in ((F_Q1, q1), (F_Q2, q2), (F_Q4, q4), (F_HOP, hop)):
-            _add_to(builder, ap, bi, slot, _lane_sum(builder, v))
-        _add_to(builder, ap, bi, F_MAX, _lane_reduce(builder, hi, lanes.maxnum), lanes.maxnum)
-        _add_to(builder, ap, bi, F_MIN, _lane_reduce(builder, lo, lanes.minnum), lanes.minnum)
+        emit(builder, ap, *(lanes.index_i64(context, builder, a, t)
+                            for a, t in zip(args[1:], ty[1:], strict=True)))
         return context.get_dummy_value()
 
-    return sig, codegen
+    return types.void(acc, b, buf, n4), codegen
+
+
+def _emit_force_quads(builder, ap, bi, fi, ni):
+    inv = builder.load(builder.gep(ap, [builder.add(bi, ir.Constant(bi.type, F_INV_REF))]))
+    inv = lanes.pack_quad(builder, inv, inv, inv, inv)
+    one = ir.Constant(lanes.QUAD, [1.0] * 4)
+    zero = ir.Constant(lanes.QUAD, [0.0] * 4)
+
+    def update(f, v):
+        q1, q2, q4, hi, lo, hop = v
+        u = builder.fmul(f, inv)
+        d = builder.fsub(u, one)
+        u2 = builder.fmul(u, u)
+        hops = builder.select(builder.fcmp_ordered("<=", f, zero), one, zero)
+        return [builder.fadd(q1, d), lanes.fma(builder, d, d, q2),
+                lanes.fma(builder, u2, u2, q4), lanes.maxnum(builder, hi, f),
+                lanes.minnum(builder, lo, f), builder.fadd(hop, hops)]
+
+    q1, q2, q4, hi, lo, hop = _block_loop(builder, ap, fi, ni,
+                                          (0.0, 0.0, 0.0, -math.inf, math.inf, 0.0), update)
+    for slot, v in ((F_Q1, q1), (F_Q2, q2), (F_Q4, q4), (F_HOP, hop)):
+        _add_to(builder, ap, bi, slot, _lane_sum(builder, v))
+    _add_to(builder, ap, bi, F_MAX, _lane_reduce(builder, hi, lanes.maxnum), lanes.maxnum)
+    _add_to(builder, ap, bi, F_MIN, _lane_reduce(builder, lo, lanes.minnum), lanes.minnum)
+
+
+def _emit_patch_quads(builder, ap, bi, fi, ni):
+    def update(x, v):
+        total, hi, lo = v
+        return [builder.fadd(total, x), lanes.maxnum(builder, hi, x),
+                lanes.minnum(builder, lo, x)]
+
+    total, hi, lo = _block_loop(builder, ap, fi, ni, (0.0, -math.inf, math.inf), update)
+    _add_to(builder, ap, bi, F_QP, _lane_sum(builder, total))
+    _add_to(builder, ap, bi, F_PMAX, _lane_reduce(builder, hi, lanes.maxnum), lanes.maxnum)
+    _add_to(builder, ap, bi, F_PMIN, _lane_reduce(builder, lo, lanes.minnum), lanes.minnum)
+
+
+@intrinsic
+def _force_quads(typingctx, acc, b, buf, n4):
+    """Add the statistics of the ``4 n4`` force samples at ``acc[buf:]`` to the partial sums,
+    extremes and hop count of the force block at ``acc[b:]`` (the arithmetic of
+    `_force_blocks`' scalar rest on four samples per instruction, the lanes then added in one
+    order)."""
+    return _block_signature(acc, b, buf, n4, _emit_force_quads)
 
 
 @intrinsic
 def _patch_quads(typingctx, acc, b, buf, n4):
     """Add the ``4 n4`` patch lengths at ``acc[buf:]`` to the patch sum and extremes of the
-    force block at ``acc[b:]`` (`_force_quads`' form of `stream_patch`'s arithmetic)."""
-    if not (lanes.accepts(acc) and all(isinstance(t, types.Integer) for t in (b, buf, n4))):
-        return None
-    sig = types.void(acc, b, buf, n4)
-
-    def codegen(context, builder, signature, args):
-        ty = signature.args
-        ap = lanes.data_address(context, builder, ty[0], args[0])
-        bi, fi, ni = (lanes.index_i64(context, builder, a, t)
-                      for a, t in zip(args[1:], ty[1:], strict=True))
-
-        def update(x, v):
-            total, hi, lo = v
-            return [builder.fadd(total, x), lanes.maxnum(builder, hi, x),
-                    lanes.minnum(builder, lo, x)]
-
-        total, hi, lo = _block_loop(builder, ap, fi, ni, (0.0, -math.inf, math.inf), update)
-        _add_to(builder, ap, bi, F_QP, _lane_sum(builder, total))
-        _add_to(builder, ap, bi, F_PMAX, _lane_reduce(builder, hi, lanes.maxnum), lanes.maxnum)
-        _add_to(builder, ap, bi, F_PMIN, _lane_reduce(builder, lo, lanes.minnum), lanes.minnum)
-        return context.get_dummy_value()
-
-    return sig, codegen
+    force block at ``acc[b:]`` (`_force_quads`' form of the patch sums)."""
+    return _block_signature(acc, b, buf, n4, _emit_patch_quads)
 
 
 @njit(nogil=True, cache=True)
