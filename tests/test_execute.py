@@ -226,10 +226,10 @@ def test_batches_are_small_enough_to_lose_little():
     assert default_batch_size(10, 2) == 1
     assert default_batch_size(200, 2) == 25
     assert default_batch_size(10_000, 2) == 32
-    # With a per-job estimate: about TASK_TARGET_S (1 s) of work per task, still >= 4 tasks
+    # With a per-job estimate: about TASK_TARGET_S (2 s) of work per task, still >= 4 tasks
     # per worker.
-    assert default_batch_size(10_000, 2, job_s=0.0125) == 80
-    assert default_batch_size(10_000, 2, job_s=0.002) == 500
+    assert default_batch_size(10_000, 2, job_s=0.0125) == 160
+    assert default_batch_size(10_000, 2, job_s=0.002) == 1000
     assert default_batch_size(400, 2, job_s=0.002) == 50
     assert default_batch_size(10_000, 2, job_s=5.0) == 1
 

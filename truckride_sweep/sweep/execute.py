@@ -390,9 +390,11 @@ def run_batch(
 
 
 # --------------------------------------------------------------------------- the sweep
-#: Aim of the automatic batch size: about this many seconds of work per task, so that
-#: dispatching a task and writing its part cost ~1 % of it, and a kill loses little.
-TASK_TARGET_S = 1.0
+#: Aim of the automatic batch size: about this many seconds of work per task. A part costs
+#: the run about 12 ms (written and hashed, scanned and read back, its rows collected;
+#: measured on bench_sweep's jobs), so 0.6 % of a task; a kill loses at most this much work
+#: per worker, and a stop signal waits only for the group of jobs running (`phase_chunks`).
+TASK_TARGET_S = 2.0
 
 
 def default_batch_size(n_pending: int, n_workers: int, job_s: float | None = None) -> int:
