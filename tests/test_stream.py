@@ -118,19 +118,22 @@ def test_kernel_records_its_filters_outputs():
         assert np.max(np.abs(got - ref)) <= 1e-11 * np.max(np.abs(ref)), w
 
 
+#: Position of the tire-force bounds among `kernel.integrate`'s arguments
+#: (`simulate.kernel_call`).
+LIM_FORCE_ARG = 20
+
+
 def _kernel_weighted(record_every: int = 1, force_limit_n: float | None = None):
     """The weighted rows of the kernel's record of a 2 s run (0.5 s run-in, a driver channel),
     every `record_every`-th step, its tire-force bound `force_limit_n` (a run that stops), and
-    the kernel's status and step."""
+    the kernel's status and step (each call prepares its own run: a fresh accumulator)."""
     run = prepare_run(TRUCK, "medium", speed_kmh=80, duration_s=2.0, run_in_s=0.5,
                       driver_offset_m=1.0, record_every=record_every)
     args = list(run.call.args)
-    args[23] = args[23].copy()  # a fresh accumulator for each call
     if force_limit_n is not None:
-        args[20] = np.full_like(args[20], force_limit_n)
+        args[LIM_FORCE_ARG] = np.full_like(args[LIM_FORCE_ARG], force_limit_n)
     rec, status, step, _index, _value = run.integrate(*args)
-    n_signal = int(args[24][stream.LAY_N_SIGNAL])
-    return rec[-n_signal:], status, step
+    return rec[-len(run.call.layout.signals):], status, step
 
 
 @pytest.mark.parametrize("every", [7, 8])
@@ -227,8 +230,9 @@ def test_force_buffers_sum_every_sample_once(n_window):
     """A force channel's samples are buffered and summed four at a time when the buffer of
     `FOLD_SAMPLES` is full or the stream closes, the last n % 4 one by one: over windows that
     end anywhere in a buffer and in a quad, every force and patch statistic equals numpy's of
-    the window (moments 1e-12 relative: sums of a few hundred terms; extremes and hop count
-    exactly), with the extremes and a hop placed in the last quad and the scalar rest, where
+    the window (moments 1e-12 relative: sums of a few hundred terms; the std 1e-10, the
+    generic layout test's bound, measured 1.1e-15 here; extremes and hop count exactly), with
+    the extremes and a hop placed in the last quad and the scalar rest, where
     a sample summed twice or left out would show. The samples before the window (k0 = 5) are
     not taken."""
     k0 = 5

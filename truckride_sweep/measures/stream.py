@@ -71,7 +71,7 @@ _ACC_HEADER = 2
 #: to one add per sum. A power of two: the fold is due when the window's sample index, masked
 #: by FOLD_SAMPLES - 1, is all ones (no counter in memory). A force channel's samples (and
 #: its patch lengths) are buffered for as many samples and summed at the fold, four samples
-#: to an instruction (`_force_block`): its statistics cost one store a sample in the loop.
+#: to an instruction (`_force_blocks`): its statistics cost one store a sample in the loop.
 FOLD_SAMPLES = 128
 #: Floats of a force channel's buffer: FOLD_SAMPLES forces, then as many patch lengths.
 SAMPLE_SLOTS = 2 * FOLD_SAMPLES
@@ -308,6 +308,13 @@ def stream_close(acc, lay, n_samples, k0):
 
 
 @njit(nogil=True, cache=True, inline="always")
+def _sample_slot(lay, j, k, k0):
+    """Index in ``acc`` of sample `k`'s force of channel `j` in its buffer (its patch length
+    sits FOLD_SAMPLES further): the window's sample index k - k0 modulo FOLD_SAMPLES."""
+    return lay[LAY_SAMPLE_BASE] + SAMPLE_SLOTS * j + ((k - k0) & (FOLD_SAMPLES - 1))
+
+
+@njit(nogil=True, cache=True, inline="always")
 def stream_force(acc, lay, j, force, k, k0):
     """Take sample `k` of force channel `j` (N), in a stream whose metric window starts at
     sample `k0`.
@@ -319,7 +326,7 @@ def stream_force(acc, lay, j, force, k, k0):
     `data_pointer`s of them; no validation.
     """
     if k >= k0:
-        acc[lay[LAY_SAMPLE_BASE] + SAMPLE_SLOTS * j + ((k - k0) & (FOLD_SAMPLES - 1))] = force
+        acc[_sample_slot(lay, j, k, k0)] = force
 
 
 @njit(nogil=True, cache=True, inline="always")
@@ -329,8 +336,7 @@ def stream_patch(acc, lay, j, patch, k, k0):
     at every sample) skips it, its accumulator made with ``patch=False``
     (`StreamLayout.new_accumulator`)."""
     if k >= k0:
-        acc[lay[LAY_SAMPLE_BASE] + SAMPLE_SLOTS * j + FOLD_SAMPLES
-            + ((k - k0) & (FOLD_SAMPLES - 1))] = patch
+        acc[_sample_slot(lay, j, k, k0) + FOLD_SAMPLES] = patch
 
 
 @njit(nogil=True, cache=True, inline="always")
