@@ -8,14 +8,20 @@ efficiency against the single-core kernel, and peak memory against the number of
   separately), so the figure is the steady state a long sweep sees. Efficiency = jobs/s on N workers
   / (N x jobs/s of the kernel on one core), against the bare kernel (no measures) and against the
   kernel with the streamed measures (the kernel call a sweep job makes).
-- Side by side: rounds of (bare kernel calls, kernel + measures calls, a sweep, kernel +
-  measures calls, bare kernel calls) in turn, so the kernel and the sweep are timed under the
-  same load of a shared machine, a drift during the round weighing on both sides (the best-of
-  figure above compares a sweep's average with the kernel's quietest moment); median over
-  rounds.
+- Side by side: rounds of (bare and kernel + measures calls in alternation, a sweep, the same
+  calls again), so the kernel and the sweep are timed under the same load of a shared
+  machine, a drift during the round weighing on both sides (the best-of figure above compares
+  a sweep's average with the kernel's quietest moment); median over rounds.
 - A worker's own loop: blocks of `execute.run_batch` (a task's jobs: their Python, kernels and
   measures) between halves of bare and kernel + measures calls, in one process; the closest
   pairing (a fraction of a second apart), without a run's fixed cost and Parquet writing.
+- By the kernels' share: a run's own timings say how many of its workers' seconds its jobs'
+  kernel calls took (``job_kernel_s_this_run``); that share of N x the sweep's wall time,
+  times (bare / kernel + measures) of the calls timed around it, is the efficiency against the
+  bare kernel with both parts measured under the same load: the share within the run itself
+  (the kernels and the Python around them interleaved, milliseconds apart), the measures'
+  cost in calls a fraction of a second apart. On a shared host whose speed drifts by 10-40 %
+  within seconds, the figure that compares like with like.
 - Memory: peak resident memory of the whole process tree (main process and workers, sampled
   every 20 ms) of `sweep run` on sweeps of 1,000 and 10,000 short jobs; it must not grow with
   the number of jobs.
@@ -87,10 +93,18 @@ def kernel_job_s(duration: float, variant: str = "general",
     return out
 
 
+def _kernel_seconds(summary) -> float:
+    """Seconds of a finished run's jobs in their kernel calls, from its timings."""
+    from truckride_sweep.sweep.results import read_metadata
+
+    return read_metadata(summary.metrics_path)["timings"]["job_kernel_s_this_run"]
+
+
 def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path,
                variant: str = "general") -> dict[str, float]:
     """Steady-state jobs per second of run_sweep on `n_workers` loky workers, on the
-    kernel `variant`."""
+    kernel `variant`, and the share of the workers' time (`n_workers` x its wall time) in
+    the jobs' kernel calls."""
     from truckride_sweep.sweep.execute import run_sweep
     from truckride_sweep.sweep.plan import make_plan
     from truckride_sweep.sweep.spec import parse_spec
@@ -111,15 +125,16 @@ def throughput(n_workers: int, n_jobs: int, duration: float, tmp: Path,
     wall = time.perf_counter() - t0
     assert summary.n_failed == 0 and summary.n_run == n_jobs
     return {"workers": n_workers, "jobs": n_jobs, "wall_s": wall, "jobs_per_s": n_jobs / wall,
-            "warmup_s": warm_s}
+            "warmup_s": warm_s,
+            "kernel_share": _kernel_seconds(summary) / (n_workers * wall)}
 
 
 def batch_efficiency(blocks: int, jobs_per_block: int, duration: float, tmp: Path,
                      variant: str = "general") -> dict[str, float]:
     """A worker's own loop against the kernel, side by side in one process: each block times
-    half of `jobs_per_block` bare and kernel + measures calls, one `execute.run_batch` of
-    `jobs_per_block` jobs (what a worker runs for a task: the jobs' Python, kernels and
-    measures, no PSD), then the two halves again in the reverse order. Blocks of a fraction of
+    half of `jobs_per_block` bare and kernel + measures calls in alternation, one
+    `execute.run_batch` of `jobs_per_block` jobs (what a worker runs for a task: the jobs'
+    Python, kernels and measures, no PSD), then the two halves again. Blocks of a fraction of
     a second pair the two more closely than whole sweeps can (a run's fixed cost, its plan and
     its Parquet writing are the sweep figures' part); median over blocks."""
     from truckride_sweep.sweep.execute import assign_kernels, run_batch
@@ -132,40 +147,71 @@ def batch_efficiency(blocks: int, jobs_per_block: int, duration: float, tmp: Pat
     jobs, _ = assign_kernels(plan.job_dicts(), plan.roads, variant)
     run_batch(jobs[:2], plan.roads, None)
 
-    def block(i: int) -> float:
-        rows, _, _, wall = run_batch(jobs[i * jobs_per_block:(i + 1) * jobs_per_block],
-                                     plan.roads, None)
+    def block(i: int) -> tuple[float, float]:
+        rows, _, _, wall, in_kernels = run_batch(
+            jobs[i * jobs_per_block:(i + 1) * jobs_per_block], plan.roads, None)
         assert all(r["status"] == "ok" for r in rows)
-        return wall / len(rows)
+        return wall / len(rows), in_kernels / wall
 
     fig = _bracketed(kernel_s, max(jobs_per_block // 2, 1), blocks, 1, block)
     return {"variant": variant, "blocks": blocks, "jobs_per_block": jobs_per_block,
             "batch_s_per_job": fig.pop("s_per_job"), **fig}
 
 
+def _quartiles(x: list[float]) -> list[float]:
+    q = statistics.quantiles(x, n=4) if len(x) > 1 else [x[0]] * 3
+    return [q[0], q[2]]
+
+
+def _alternated(kernel_s, n: int) -> tuple[float, float, list[float]]:
+    """`n` bare and `n` kernel + measures calls in alternation, the order swapped from pair to
+    pair: the mean seconds of each, and each pair's ratio (kernel + measures / bare), its two
+    calls a few milliseconds apart."""
+    b = m = 0.0
+    ratios = []
+    for i in range(n):
+        if i % 2:
+            mi = kernel_s("measures", 1)
+            bi = kernel_s("bare", 1)
+        else:
+            bi = kernel_s("bare", 1)
+            mi = kernel_s("measures", 1)
+        b += bi
+        m += mi
+        ratios.append(mi / bi)
+    return b / n, m / n, ratios
+
+
 def _bracketed(kernel_s, half: int, rounds: int, n_workers: int, run) -> dict[str, float]:
-    """Medians over `rounds` of `run(r)` (seconds per job of round r on `n_workers`) against
-    the kernel timed around it: `half` bare and `half` kernel + measures calls before, the
-    same after in the reverse order (a load that drifts during the round weighs on both
-    sides alike). Efficiency = kernel s per job / (n_workers x run's s per job)."""
-    eff_bare, eff_meas, job_s, bare_s, meas_s = [], [], [], [], []
+    """Medians over `rounds` of `run(r)` against the kernel timed around it: `half` bare and
+    `half` kernel + measures calls in alternation before, the same after (a load that drifts
+    during the round weighs on both sides alike). `run(r)` gives round r's seconds per job on
+    `n_workers` and the share of the workers' time in its kernel calls. Efficiency = kernel s
+    per job / (n_workers x run's s per job); by the kernels' share = share / (the median over
+    the round's pairs of kernel + measures / bare), both parts measured under the load of
+    their moment."""
+    eff_bare, eff_meas, eff_share, share, job_s, bare_s, meas_s = [], [], [], [], [], [], []
     for r in range(rounds):
-        before = kernel_s("bare", half), kernel_s("measures", half)
-        s = run(r)
-        after = kernel_s("measures", half), kernel_s("bare", half)
-        b, m = 0.5 * (before[0] + after[1]), 0.5 * (before[1] + after[0])
+        b0, m0, ratios = _alternated(kernel_s, half)
+        s, k = run(r)
+        b1, m1, more = _alternated(kernel_s, half)
+        b, m = 0.5 * (b0 + b1), 0.5 * (m0 + m1)
         eff_bare.append(b / (n_workers * s))
         eff_meas.append(m / (n_workers * s))
+        eff_share.append(k / statistics.median(ratios + more))
+        share.append(k)
         job_s.append(s)
         bare_s.append(b)
         meas_s.append(m)
     med = statistics.median
-    q = statistics.quantiles(eff_bare, n=4) if rounds > 1 else [eff_bare[0]] * 3
     return {"s_per_job": med(job_s), "bare_kernel_s": med(bare_s),
             "measures_kernel_s": med(meas_s), "efficiency_vs_kernel": med(eff_bare),
             "efficiency_vs_kernel_with_measures": med(eff_meas),
             "efficiency_vs_kernel_range": [min(eff_bare), max(eff_bare)],
-            "efficiency_vs_kernel_quartiles": [q[0], q[2]]}
+            "efficiency_vs_kernel_quartiles": _quartiles(eff_bare),
+            "kernel_share": med(share),
+            "efficiency_by_share": med(eff_share),
+            "efficiency_by_share_quartiles": _quartiles(eff_share)}
 
 
 def _kernel_timer(duration: float, variant: str):
@@ -197,9 +243,9 @@ def _kernel_timer(duration: float, variant: str):
 def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration: float,
                       tmp: Path, variant: str = "general") -> dict[str, float]:
     """Sweep throughput against the kernel measured side by side: each round times half of
-    `jobs_per_round` bare kernel calls and as many kernel calls with the streamed measures,
-    a sweep of `jobs_per_round` x `n_workers` jobs (a fresh folder), then the two halves again
-    in the reverse order, so that both see the same load of a shared machine; the figure is
+    `jobs_per_round` bare kernel calls and as many kernel calls with the streamed measures in
+    alternation, a sweep of `jobs_per_round` x `n_workers` jobs (a fresh folder), then the two
+    halves again, so that both see the same load of a shared machine; the figure is
     the median over rounds of
     (sweep jobs/s) / (n_workers x kernel jobs/s), with the kernel's mean time per call."""
     from truckride_sweep.sweep.execute import run_sweep
@@ -213,7 +259,7 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
     run_sweep(warm, tmp / f"pair-warm-{n_workers}-{variant}", n_jobs=n_workers, progress=False,
               kernel=variant)
 
-    def sweep(r: int) -> float:
+    def sweep(r: int) -> tuple[float, float]:
         plan = make_plan(parse_spec(_spec_text(n, duration, 3.0),
                                     source=f"p{n_workers}-{r}{variant}.toml", base_dir=tmp))
         t0 = time.perf_counter()
@@ -221,7 +267,7 @@ def paired_efficiency(n_workers: int, jobs_per_round: int, rounds: int, duration
                         progress=False, kernel=variant)
         wall = time.perf_counter() - t0
         assert res.n_failed == 0 and res.n_run == n
-        return wall / n
+        return wall / n, _kernel_seconds(res) / (n_workers * wall)
 
     fig = _bracketed(kernel_s, max(jobs_per_round // 2, 1), rounds, n_workers, sweep)
     return {"variant": variant, "workers": n_workers, "jobs_per_round": n, "rounds": rounds,
@@ -323,36 +369,46 @@ def main(argv: list[str] | None = None) -> dict:
               f"{v['kernel_with_measures_job_s'] * 1e3:.2f} ms/job = "
               f"{1.0 / v['kernel_with_measures_job_s']:.1f} jobs/s")
         print(f"{'workers':>8}{'jobs':>8}{'wall s':>9}{'jobs/s':>9}{'vs N x bare':>13}"
-              f"{'vs N x kernel+measures':>24}{'warm-up s':>11}")
+              f"{'vs N x kernel+measures':>24}{'in kernels':>12}{'warm-up s':>11}")
         for key in ("workers_1", "workers_2"):
             r = v[key]
             print(f"{r['workers']:>8}{r['jobs']:>8}{r['wall_s']:>9.2f}{r['jobs_per_s']:>9.1f}"
                   f"{r['efficiency_vs_kernel']:>13.1%}"
-                  f"{r['efficiency_vs_kernel_with_measures']:>24.1%}{r['warmup_s']:>11.2f}")
-        print("side by side (each round: bare and kernel + measures calls, the sweep, the "
-              "same calls again; median over rounds):")
+                  f"{r['efficiency_vs_kernel_with_measures']:>24.1%}"
+                  f"{r['kernel_share']:>12.1%}{r['warmup_s']:>11.2f}")
+        print("side by side (each round: bare and kernel + measures calls in alternation, the "
+              "sweep, the same calls again; median over rounds); by share = the workers' time "
+              "in the kernels / (kernel + measures over bare, the median of the round's pairs):")
         print(f"{'workers':>8}{'jobs':>8}{'sweep ms/job':>14}{'bare ms':>9}{'+meas ms':>10}"
-              f"{'vs N x bare':>13}{'vs N x kernel+measures':>24}")
+              f"{'vs N x bare':>13}{'vs N x kernel+measures':>24}{'in kernels':>12}"
+              f"{'by share':>10}")
         for r in v["paired"]:
             lo, hi = r["efficiency_vs_kernel_range"]
+            slo, shi = r["efficiency_by_share_quartiles"]
             print(f"{r['workers']:>8}{r['jobs_per_round']:>8}"
                   f"{r['sweep_s_per_job'] * 1e3:>14.2f}"
                   f"{r['bare_kernel_s'] * 1e3:>9.2f}{r['measures_kernel_s'] * 1e3:>10.2f}"
                   f"{r['efficiency_vs_kernel']:>13.1%}"
-                  f"{r['efficiency_vs_kernel_with_measures']:>24.1%}   "
-                  f"(bare: {lo:.1%}-{hi:.1%})")
+                  f"{r['efficiency_vs_kernel_with_measures']:>24.1%}"
+                  f"{r['kernel_share']:>12.1%}{r['efficiency_by_share']:>10.1%}   "
+                  f"(bare: {lo:.1%}-{hi:.1%}; by share, quartiles {slo:.1%}-{shi:.1%})")
         bt = v["batches"]
         lo, hi = bt["efficiency_vs_kernel_quartiles"]
+        slo, shi = bt["efficiency_by_share_quartiles"]
         print(f"a worker's own loop (execute.run_batch of {bt['jobs_per_block']} jobs between "
               f"kernel calls, median of {bt['blocks']} blocks): "
               f"{bt['batch_s_per_job'] * 1e3:.2f} ms/job, bare {bt['bare_kernel_s'] * 1e3:.2f}, "
               f"+meas {bt['measures_kernel_s'] * 1e3:.2f}: {bt['efficiency_vs_kernel']:.1%} of "
               f"bare (quartiles {lo:.1%}-{hi:.1%}), "
-              f"{bt['efficiency_vs_kernel_with_measures']:.1%} of kernel + measures")
+              f"{bt['efficiency_vs_kernel_with_measures']:.1%} of kernel + measures; "
+              f"{bt['kernel_share']:.1%} in kernels, by share {bt['efficiency_by_share']:.1%} "
+              f"of bare (quartiles {slo:.1%}-{shi:.1%})")
         p1, p2 = v["paired"]
         print(f"parallel speed-up 2 vs 1 worker: "
               f"{v['workers_2']['jobs_per_s'] / v['workers_1']['jobs_per_s']:.2f}x "
-              f"(side by side: {p1['sweep_s_per_job'] / p2['sweep_s_per_job']:.2f}x)")
+              f"(side by side: {p1['sweep_s_per_job'] / p2['sweep_s_per_job']:.2f}x; "
+              f"2 x the kernels' share on 2 over that on 1: "
+              f"{2 * p2['kernel_share'] / p1['kernel_share']:.2f}x, the sweep's own part)")
     for m in fig["memory"]:
         print(f"peak RSS of 'sweep run -j 2' on {m['jobs']:>6} short jobs: "
               f"{m['peak_rss_mb']:7.0f} MB ({m['wall_s']:.1f} s)")

@@ -18,7 +18,7 @@ from scipy.signal import welch
 
 from truckride_sweep.measures.iso2631 import weight_signal
 from truckride_sweep.model.simulate import simulate
-from truckride_sweep.sweep.execute import default_batch_size, run_job, run_sweep
+from truckride_sweep.sweep.execute import default_batch_size, run_job, run_sweep, task_batches
 from truckride_sweep.sweep.plan import make_plan
 from truckride_sweep.sweep.results import read_metadata, read_metrics, read_psd
 from truckride_sweep.sweep.spec import parse_spec
@@ -73,6 +73,9 @@ def test_sequential_run_writes_metrics_psd_and_metadata(reference):
     assert meta["model_version"] and meta["package_version"]
     assert "speed_kmh = [60, 80, 100]" in next(iter(meta["spec_texts"].values()))
     assert meta["timings"]["jobs_run"] == 9 and meta["host"]
+    # the kernels' share of the jobs' time: a part of it (its Python and Parquet are the rest)
+    t = meta["timings"]
+    assert 0.0 < t["job_kernel_s_this_run"] <= t["job_cpu_s_this_run"]
     psd = read_psd(reference)
     assert list(psd.columns) == ["job_id", "channel", "frequency_hz", "psd"]
     assert list(pd.unique(psd["job_id"])) == list(m["job_id"])
@@ -232,6 +235,22 @@ def test_batches_are_small_enough_to_lose_little():
     assert default_batch_size(10_000, 2, job_s=0.002) == 1000
     assert default_batch_size(400, 2, job_s=0.002) == 50
     assert default_batch_size(10_000, 2, job_s=5.0) == 1
+
+
+def test_the_last_tasks_of_a_parallel_run_shrink():
+    """Guided self-scheduling (`task_batches`): full tasks while there are plenty of jobs to
+    hand out, then at most a 1 / (2 workers) share of those left, down to an eighth of the
+    full size; every job once, in order. One worker, or a caller's own size: equal tasks."""
+    jobs = [{"job_id": i} for i in range(1200)]
+    sizes = [len(b) for b in task_batches(jobs, 105, 2)]
+    # worked by hand: 8 full tasks (840 jobs) leave 360, a quarter of which is 90
+    assert sizes == [105] * 8 + [90, 68, 51, 38, 29, 21, 16, 13, 13, 13, 8]
+    assert [j for b in task_batches(jobs, 105, 2) for j in b] == jobs
+    assert [len(b) for b in task_batches(jobs, 105, 1)] == [105] * 11 + [45]
+    assert [len(b) for b in task_batches(jobs, 500, 4, shrink=False)] == [500, 500, 200]
+    # the tail never goes below one job, nor above the full size
+    assert [len(b) for b in task_batches(jobs[:5], 2, 3)] == [1, 1, 1, 1, 1]
+    assert task_batches([], 10, 2) == []
 
 
 KILL_SPEC = spec_text("killme", speeds=[60, 70, 80, 90, 100], me_r=[0.0, 0.3, 0.6, 0.9, 1.2, 1.5],

@@ -186,8 +186,10 @@ def test_batch_tables_are_the_rows_of_single_jobs():
     for psd in (False, True):
         together = batch_tables(jobs, plan.roads, psd=psd)
         alone = [job_tables(j, plan.roads, psd=psd) for j in jobs]
-        for (row, p, s), (row1, p1, s1) in zip(together, alone, strict=True):
+        for (row, p, s, k), (row1, p1, s1) in zip(together, alone, strict=True):
             assert same(row, row1)
+            # a job's kernel seconds: a timing of its kernel call, none for a failed job
+            assert (k > 0.0) == (row["status"] == "ok") and k >= 0.0
             assert s is None and s1 is None
             assert (p is None) == (p1 is None) and (p is None or p.equals(p1))
         assert together[3][0]["status"] == "failed"

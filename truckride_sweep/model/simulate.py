@@ -9,6 +9,7 @@ from __future__ import annotations
 import inspect
 import math
 import threading
+import time
 import warnings
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -286,6 +287,8 @@ class SimulationResult:
     wheel_forces_n, wheel_sin_alpha : ndarray
         (n_sets, n) force and contact half-angle sine of every tire set (`wheel_names`); the
         same as `forces_n`, `sin_alpha` in the pitch plane.
+    kernel_s : float
+        Wall seconds of its kernel call (a timing, for the run's metadata: never a measure).
 
     The two-axle names of the thesis truck (``force_f_n``, ``acc_bounce_ms2``,
     ``acc_unsprung_r_ms2``, ``sin_alpha_f`` ...) are properties; ``_f`` is axle 1 and ``_r``
@@ -307,6 +310,7 @@ class SimulationResult:
     recorded: bool = True
     wheel_forces_n: np.ndarray | None = None
     wheel_sin_alpha: np.ndarray | None = None
+    kernel_s: float = 0.0
 
     @property
     def wheel_names(self) -> tuple[str, ...]:
@@ -751,6 +755,7 @@ class PreparedRun:
     tire_model: str
     record: bool
     ran: bool = False
+    kernel_s: float = 0.0
 
     def run_kernel(self) -> tuple:
         """Run the kernel (its return value, for `finish_run`).
@@ -765,7 +770,10 @@ class PreparedRun:
             raise InputError("this prepared run has run already (its accumulator holds its "
                              "measures); prepare it again with prepare_run().")
         self.ran = True
-        return self.integrate(*self.call.args)
+        t0 = time.perf_counter()
+        out = self.integrate(*self.call.args)
+        self.kernel_s = time.perf_counter() - t0
+        return out
 
 
 def prepare_run(
@@ -920,6 +928,7 @@ def finish_run(run: PreparedRun, raw: tuple | None = None) -> SimulationResult:
         params=run.params,
         streamed=streamed,
         recorded=record,
+        kernel_s=run.kernel_s,
     )
 
 

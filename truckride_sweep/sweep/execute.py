@@ -148,16 +148,17 @@ def job_tables(
     """Simulate one job: its results row, its PSDs if asked, and its forces along the road
     when the job has a ``spatial_bin_m`` (`batch_tables` of the one job)."""
     return batch_tables([job], roads, psd=psd, psd_resolution_hz=psd_resolution_hz,
-                        psd_max_frequency_hz=psd_max_frequency_hz)[0]
+                        psd_max_frequency_hz=psd_max_frequency_hz)[0][:3]
 
 
 def batch_tables(
     jobs: list[dict[str, Any]], roads: dict[str, Any], *, psd: bool = False,
     psd_resolution_hz: float = 0.25, psd_max_frequency_hz: float | None = 50.0,
-) -> list[tuple[dict[str, Any], pd.DataFrame | None, pd.DataFrame | None]]:
+) -> list[tuple[dict[str, Any], pd.DataFrame | None, pd.DataFrame | None, float]]:
     """Simulate jobs together (`simulate_many`): for each, its results row, its PSDs if
-    asked, and its forces along the road when the job has a ``spatial_bin_m``
-    (`measures.spatial.job_spatial`, whose measures join the row).
+    asked, its forces along the road when the job has a ``spatial_bin_m``
+    (`measures.spatial.job_spatial`, whose measures join the row), and the seconds of its
+    kernel call (0 for a failed job; a timing for the run's metadata, not a result).
 
     A row holds ``job_id``, ``status`` (``"ok"`` or ``"failed"``), ``error`` (empty, or the
     reason of the failure) and, for a successful job, every measure of
@@ -186,12 +187,12 @@ def batch_tables(
         result = run if isinstance(run, Exception) else next(results)
         if not isinstance(result, Exception):
             try:
-                out.append(_job_outputs(job, result, psd, psd_resolution_hz,
-                                        psd_max_frequency_hz))
+                out.append((*_job_outputs(job, result, psd, psd_resolution_hz,
+                                          psd_max_frequency_hz), result.kernel_s))
                 continue
             except Exception as exc:  # noqa: BLE001 - a sweep must survive any single job
                 result = exc
-        out.append((_failed_row(job, result), None, None))
+        out.append((_failed_row(job, result), None, None, 0.0))
     return out
 
 
@@ -353,9 +354,10 @@ def phase_chunks(jobs: list[dict[str, Any]], max_steps: float = PHASE_STEPS):
 def run_batch(
     jobs: list[dict[str, Any]], roads: dict[str, Any], psd: tuple[float, float | None] | None,
     main_pid: int | None = None,
-) -> tuple[list[dict[str, Any]], pa.Table | None, pa.Table | None, float]:
+) -> tuple[list[dict[str, Any]], pa.Table | None, pa.Table | None, float, float]:
     """Run a batch of jobs; return their rows, their PSDs as one table, their forces along the
-    road as one table (None when not stored), and the seconds taken.
+    road as one table (None when not stored), the seconds taken and the seconds of those in
+    the jobs' kernel calls.
 
     `psd` is None (no PSDs) or (resolution_hz, max_frequency_hz). `main_pid` is the pid of the
     run's main process: a worker process ignores SIGINT (the main process stops the run). A
@@ -366,6 +368,7 @@ def run_batch(
         ignore_sigint_in_worker(main_pid)
     t0 = time.perf_counter()
     rows, psds, spatials = [], [], []
+    kernel_s = 0.0
     for chunk in phase_chunks(jobs):
         check_stop()
         with deferred():
@@ -374,8 +377,9 @@ def run_batch(
             else:
                 outs = batch_tables(chunk, roads, psd=True, psd_resolution_hz=psd[0],
                                     psd_max_frequency_hz=psd[1])
-        for row, p, s in outs:
+        for row, p, s, k in outs:
             rows.append(row)
+            kernel_s += k
             if p is not None:
                 psds.append(pa.Table.from_pandas(p, schema=PSD_SCHEMA, preserve_index=False))
             if s is not None:
@@ -386,7 +390,7 @@ def run_batch(
     if any(j.get("spatial_bin_m") is not None for j in jobs):
         # a batch of failed jobs still has its (empty) spatial part: parts are alike
         spatial = pa.concat_tables(spatials) if spatials else SPATIAL_SCHEMA.empty_table()
-    return rows, table, spatial, time.perf_counter() - t0
+    return rows, table, spatial, time.perf_counter() - t0, kernel_s
 
 
 # --------------------------------------------------------------------------- the sweep
@@ -404,6 +408,35 @@ def default_batch_size(n_pending: int, n_workers: int, job_s: float | None = Non
     per_worker = max(1, n_pending // (4 * max(1, n_workers)))
     cap = 32 if not job_s or job_s <= 0 else max(1, int(TASK_TARGET_S / job_s))
     return max(1, min(per_worker, cap))
+
+
+#: The smallest task of a run's tail (`task_batches`), as a fraction of the full size: a
+#: quarter of a second of work on `TASK_TARGET_S` tasks, of which a part's 12 ms is 5 %.
+TAIL_MIN_FRACTION = 1 / 8
+
+
+def task_batches(jobs: list[dict[str, Any]], size: int, n_workers: int, *,
+                 shrink: bool = True) -> list[list[dict[str, Any]]]:
+    """The jobs in consecutive tasks of `size` jobs, in their order; on several workers
+    (`shrink`), the tasks of the run's tail shrinking.
+
+    Tasks go to the workers as they come free, so on equal tasks the run ends when the worker
+    that took the last one finishes it, the others idle meanwhile: on average half a task each
+    (1 s of a worker's time on 2 s tasks, 4-5 % of a 1,200-job benchmark sweep on two
+    workers). Guided self-scheduling shortens that wait: a task holds at most a 1 / (2
+    n_workers) share of the jobs still to hand out, and at least `TAIL_MIN_FRACTION` of
+    `size`, so the last tasks are short and the workers finish within one of them.
+    """
+    if not shrink or n_workers <= 1:
+        return [jobs[i:i + size] for i in range(0, len(jobs), size)]
+    least = max(1, int(size * TAIL_MIN_FRACTION))
+    out, i = [], 0
+    while i < len(jobs):
+        share = -(-(len(jobs) - i) // (2 * n_workers))  # ceiling
+        b = min(size, max(least, share))
+        out.append(jobs[i:i + b])
+        i += b
+    return out
 
 
 @dataclass
@@ -541,7 +574,7 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
     all_jobs = plan.job_dicts()
     plan_meta = _plan_metadata(plan)
     track = _Progress(n_jobs=len(all_jobs))
-    run_s = 0.0
+    run_s = kernel_s = 0.0
     n_run = 0
     n_skipped = 0
     n_workers_used = 0
@@ -580,6 +613,7 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
                                                  time.localtime(t_start)),
                         "wall_s": round(time.time() - t_start, 3),
                         "job_cpu_s_this_run": round(run_s, 3),
+                        "job_kernel_s_this_run": round(kernel_s, 3),
                         "jobs_run": n_run,
                         "jobs_skipped": n_skipped,
                         "backend": backend,
@@ -599,9 +633,13 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
                     break
                 job_s = plan.estimate_runtime_s(1) / max(1, plan.n_jobs)
                 b_used = batch_size or default_batch_size(len(pending), n_workers_used, job_s)
-                batches = [pending[i:i + b_used] for i in range(0, len(pending), b_used)]
-                run_s += _run_batches(batches, plan.roads, psd, psd_key, parts, scan.next_seq,
-                                      parallel_kwargs, progress, len(pending), track)
+                # a batch size the caller chose is kept to the last task
+                batches = task_batches(pending, b_used, n_workers_used,
+                                       shrink=batch_size is None)
+                spent = _run_batches(batches, plan.roads, psd, psd_key, parts, scan.next_seq,
+                                     parallel_kwargs, progress, len(pending), track)
+                run_s += spent[0]
+                kernel_s += spent[1]
                 n_run += len(pending)
             else:
                 raise InputError(
@@ -722,8 +760,9 @@ def _write_plan_outputs(plan: Plan, out: Path, plan_meta, note, *, results_stale
 
 
 def _run_batches(batches, roads, psd, psd_key, parts: Path, seq: int, parallel_kwargs,
-                 progress: bool, n_pending: int, track: _Progress) -> float:
-    """Run the batches and commit each as it finishes; return the job seconds spent.
+                 progress: bool, n_pending: int, track: _Progress) -> tuple[float, float]:
+    """Run the batches and commit each as it finishes; return the job seconds spent and the
+    seconds of those in the kernels.
 
     A stop signal abandons the batches in flight (`RunInterrupted`); the finished ones are
     committed already. A commit is never cut by a signal (`interrupts.deferred`).
@@ -731,19 +770,20 @@ def _run_batches(batches, roads, psd, psd_key, parts: Path, seq: int, parallel_k
     from joblib import Parallel, delayed
     from tqdm import tqdm
 
-    job_s = 0.0
+    job_s = kernel_s = 0.0
     main_pid = os.getpid()
     tasks = (delayed(run_batch)(batch, roads, psd, main_pid) for batch in batches)
     results = Parallel(return_as="generator_unordered", batch_size=1, **parallel_kwargs)(tasks)
     try:
         with tqdm(total=n_pending, unit="job", file=sys.stderr, disable=not progress,
                   dynamic_ncols=True, smoothing=0.1) as bar:
-            for rows, psd_table, spatial_table, seconds in results:
+            for rows, psd_table, spatial_table, seconds, in_kernels in results:
                 with deferred():
                     commit_batch(parts, seq, rows_table(rows, psd_key=psd_key), psd_table,
                                  spatial_table)
                     seq += 1
                     job_s += seconds
+                    kernel_s += in_kernels
                     track.n_done += len(rows)
                 bar.update(len(rows))
     except BaseException as exc:
@@ -755,7 +795,7 @@ def _run_batches(batches, roads, psd, psd_key, parts: Path, seq: int, parallel_k
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # joblib's note on the cancelled tasks
             results.close()
-    return job_s
+    return job_s, kernel_s
 
 
 def _stop_behind(exc: BaseException) -> int | None:
