@@ -211,6 +211,7 @@ def _bracketed(kernel_s, half: int, rounds: int, n_workers: int, run) -> dict[st
             "efficiency_vs_kernel_quartiles": _quartiles(eff_bare),
             "kernel_share": med(share),
             "efficiency_by_share": med(eff_share),
+            "efficiency_by_share_range": [min(eff_share), max(eff_share)],
             "efficiency_by_share_quartiles": _quartiles(eff_share)}
 
 
@@ -384,14 +385,14 @@ def main(argv: list[str] | None = None) -> dict:
               f"{'by share':>10}")
         for r in v["paired"]:
             lo, hi = r["efficiency_vs_kernel_range"]
-            slo, shi = r["efficiency_by_share_quartiles"]
+            slo, shi = r["efficiency_by_share_range"]
             print(f"{r['workers']:>8}{r['jobs_per_round']:>8}"
                   f"{r['sweep_s_per_job'] * 1e3:>14.2f}"
                   f"{r['bare_kernel_s'] * 1e3:>9.2f}{r['measures_kernel_s'] * 1e3:>10.2f}"
                   f"{r['efficiency_vs_kernel']:>13.1%}"
                   f"{r['efficiency_vs_kernel_with_measures']:>24.1%}"
                   f"{r['kernel_share']:>12.1%}{r['efficiency_by_share']:>10.1%}   "
-                  f"(bare: {lo:.1%}-{hi:.1%}; by share, quartiles {slo:.1%}-{shi:.1%})")
+                  f"(rounds: bare {lo:.1%}-{hi:.1%}, by share {slo:.1%}-{shi:.1%})")
         bt = v["batches"]
         lo, hi = bt["efficiency_vs_kernel_quartiles"]
         slo, shi = bt["efficiency_by_share_quartiles"]

@@ -310,7 +310,8 @@ class SimulationResult:
     recorded: bool = True
     wheel_forces_n: np.ndarray | None = None
     wheel_sin_alpha: np.ndarray | None = None
-    kernel_s: float = 0.0
+    # a timing: two runs of the same inputs are equal whatever their kernels took
+    kernel_s: float = field(default=0.0, compare=False)
 
     @property
     def wheel_names(self) -> tuple[str, ...]:
@@ -755,7 +756,7 @@ class PreparedRun:
     tire_model: str
     record: bool
     ran: bool = False
-    kernel_s: float = 0.0
+    kernel_s: float = field(default=0.0, compare=False)
 
     def run_kernel(self) -> tuple:
         """Run the kernel (its return value, for `finish_run`).
