@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+from truckride_sweep.model.kernel import ARGS
+
 EXCITATIONS = dict(me_axle1_kgm=0.4, me_axle2_kgm=0.8, unbalance_phase_axle2_deg=45.0,
                    runout_axle1_m=1e-3, runout_axle2_m=2e-3, runout_phase_axle2_deg=30.0)
 
@@ -60,7 +62,7 @@ def kernel_args(plane: str, tire_model: str, duration_s: float, vehicle: str,
 
 #: Index of the stream accumulator in the kernel's arguments (bench_kernel and bench_sweep
 #: use it too).
-ACC_ARG = 23
+ACC_ARG = ARGS.index("acc")
 
 
 def cpu_s(fn, args, fresh) -> float:

@@ -17,11 +17,12 @@ efficiency against the single-core kernel, and peak memory against the number of
   pairing (a fraction of a second apart), without a run's fixed cost and Parquet writing.
 - By the kernels' share: a run's own timings say how many of its workers' seconds its jobs'
   kernel calls took (``job_kernel_s_this_run``); that share of N x the sweep's wall time,
-  times (bare / kernel + measures) of the calls timed around it, is the efficiency against the
-  bare kernel with both parts measured under the same load: the share within the run itself
-  (the kernels and the Python around them interleaved, milliseconds apart), the measures'
-  cost in calls a fraction of a second apart. On a shared host whose speed drifts by 10-40 %
-  within seconds, the figure that compares like with like.
+  divided by the median ratio (kernel + measures / bare) of the calls alternated around it,
+  is the efficiency against the bare kernel with both parts measured under the same load: the
+  share within the run itself (the kernels and the Python around them interleaved,
+  milliseconds apart), the measures' cost in pairs of calls milliseconds apart. On a shared
+  host whose speed drifts by 10-40 % within seconds, the figure that compares like with
+  like.
 - Memory: peak resident memory of the whole process tree (main process and workers, sampled
   every 20 ms) of `sweep run` on sweeps of 1,000 and 10,000 short jobs; it must not grow with
   the number of jobs.
@@ -165,8 +166,10 @@ def _quartiles(x: list[float]) -> list[float]:
 
 def _alternated(kernel_s, n: int) -> tuple[float, float, list[float]]:
     """`n` bare and `n` kernel + measures calls in alternation, the order swapped from pair to
-    pair: the mean seconds of each, and each pair's ratio (kernel + measures / bare), its two
-    calls a few milliseconds apart."""
+    pair: the mean wall seconds of each, and each pair's ratio (kernel + measures / bare), its
+    two calls a few milliseconds apart (`bench_kernel.paired_times` pairs calls the same way
+    for the kernel's figures, in CPU time and best-of; the sweep's direct figures need the
+    calls' mean wall time)."""
     b = m = 0.0
     ratios = []
     for i in range(n):

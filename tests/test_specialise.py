@@ -174,7 +174,7 @@ def test_long_rows_through_the_chunk_tables_in_a_specialised_kernel():
     # the structure reads the long rows' values from the chunk table
     assert "cv[" in specialise.rhs_source(structure)
     rec_g = kernel.integrate(*args)[0]
-    args[23] = BARE.new_accumulator()
+    args[kernel.ARGS.index("acc")] = BARE.new_accumulator()
     rec_s, status, step, _i, _v = specialise.specialised_integrate(structure)(*args)
     assert (status, step) == (kernel.STATUS_OK, 2000)
     assert np.array_equal(rec_g, rec_s)

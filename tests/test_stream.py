@@ -28,7 +28,7 @@ from truckride_sweep.measures import stream
 from truckride_sweep.measures.filters import weighting_sos
 from truckride_sweep.measures.metrics import job_measures, measure_names
 from truckride_sweep.model.assembly import model_of
-from truckride_sweep.model.kernel import STATUS_OK, STATUS_TIRE_FORCE
+from truckride_sweep.model.kernel import ARGS, STATUS_OK, STATUS_TIRE_FORCE
 from truckride_sweep.model.simulate import prepare_run, simulate
 from truckride_sweep.model.vehicle import get_preset
 from truckride_sweep.roads.synthesis import synthesize_iso8608
@@ -118,9 +118,8 @@ def test_kernel_records_its_filters_outputs():
         assert np.max(np.abs(got - ref)) <= 1e-11 * np.max(np.abs(ref)), w
 
 
-#: Position of the tire-force bounds among `kernel.integrate`'s arguments
-#: (`simulate.kernel_call`).
-LIM_FORCE_ARG = 20
+#: Position of the tire-force bounds among `kernel.integrate`'s arguments.
+LIM_FORCE_ARG = ARGS.index("lim_force")
 
 
 def _kernel_weighted(record_every: int = 1, force_limit_n: float | None = None):

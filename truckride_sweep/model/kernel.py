@@ -7,6 +7,7 @@ takes only arrays and scalars and never validates; `model.simulate.simulate` val
 
 from __future__ import annotations
 
+import inspect
 import math
 
 import numpy as np
@@ -779,6 +780,11 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
     stream_close(sa, sl, n_streamed, window_start)
     return rec, status, step, index, value
 
+
+#: `integrate`'s arguments by name, in their order: ``ARGS.index("acc")`` is where a built
+#: call (`simulate.KernelCall.args`) holds its accumulator, for the callers that read or
+#: replace one argument of it (`model.specialise`, benchmarks, tests) without counting.
+ARGS = tuple(inspect.signature(integrate.py_func).parameters)
 
 # Before any cached function of this folder is loaded (core/jitcache.py says why).
 refresh_cache_of(integrate)

@@ -230,9 +230,10 @@ def stream_structure(args: tuple) -> tuple:
     """The stream part of a call's structure: the stream layout ``lay`` (channel counts,
     offsets and filter sections), the non-zero pattern of each signal's ``mix`` row and the
     force groups (`kernel.integrate`'s ``lay``, ``mix``, ``groups``)."""
-    lay, mix, groups = args[24], args[26], args[22]
+    a = dict(zip(kernel.ARGS, args, strict=True))
+    lay, mix, groups = a["lay"], a["mix"], a["groups"]
     # A sweep's jobs of one vehicle share their stream: the pattern is found once.
-    return _stream_pattern(int(args[3]), np.asarray(lay, dtype=np.int64).tobytes(),
+    return _stream_pattern(int(a["n_q"]), np.asarray(lay, dtype=np.int64).tobytes(),
                            np.asarray(mix, dtype=np.float64).tobytes(),
                            np.asarray(groups, dtype=np.int64).tobytes())
 
@@ -401,8 +402,11 @@ def _load(structure: tuple):
 def structure_of_call(args: tuple) -> tuple:
     """The whole structure of a `kernel.integrate` call: `structure_of` its vehicle tables
     and tire model, then its `stream_structure`."""
-    return structure_of(tuple(args[4:12]), int(args[3]), int(args[19].shape[0]),
-                        int(args[12].shape[0]), int(args[18])) + (stream_structure(args),)
+    a = dict(zip(kernel.ARGS, args, strict=True))
+    tables = tuple(a[n] for n in ("el_i", "el_f", "ts_i", "ts_f", "pipes_i", "pipes_f",
+                                  "chunk_i", "chunk_v"))
+    return structure_of(tables, int(a["n_q"]), int(a["y_init"].shape[0]),
+                        int(a["ax_f"].shape[0]), int(a["tire_model"])) + (stream_structure(args),)
 
 
 def specialised_integrate(structure: tuple):

@@ -636,10 +636,11 @@ def _run_locked(plan: Plan, out: Path, *, n_jobs, backend, scheduler, batch_size
                 # a batch size the caller chose is kept to the last task
                 batches = task_batches(pending, b_used, n_workers_used,
                                        shrink=batch_size is None)
-                spent = _run_batches(batches, plan.roads, psd, psd_key, parts, scan.next_seq,
-                                     parallel_kwargs, progress, len(pending), track)
-                run_s += spent[0]
-                kernel_s += spent[1]
+                spent_s, in_kernels_s = _run_batches(
+                    batches, plan.roads, psd, psd_key, parts, scan.next_seq, parallel_kwargs,
+                    progress, len(pending), track)
+                run_s += spent_s
+                kernel_s += in_kernels_s
                 n_run += len(pending)
             else:
                 raise InputError(
