@@ -474,6 +474,35 @@ def test_packed_filters_and_states():
         assert np.max(np.abs(yi - ref)) <= 3e-12 * np.max(np.abs(ref)), name
 
 
+#: Cascades of other lengths than an ISO weighting's (a pair of those has two stages, which the
+#: general kernel passes as a constant; other counts it passes as they are): none (one stage
+#: of identities), We then Wd (six sections: three stages), Wk then We (seven: four).
+CASCADES = [((), ()), (("We", "Wd"), ()), (("Wk", "We"), ("Wc",))]
+
+
+@pytest.mark.parametrize("cascades", CASCADES, ids=["1-stage", "3-stage", "4-stage"])
+def test_any_number_of_stages_equals_the_cascade(cascades):
+    """Pairs of one, three and four stages give, lane by lane, scipy's sosfilt of the same
+    sections in order (3e-12 of the output's peak, as `test_per_sample_update_equals_whole_
+    record`; no sections: the input itself, exactly)."""
+    fs = 1000.0
+    rng = np.random.default_rng(6)
+    x = [_truck_like(rng, 20_000, fs) for _ in cascades]
+    flat = [np.concatenate([filt.weighting_coefficients(w, fs) for w in names]) if names
+            else None for names in cascades]
+    coef = filt.pair_coefficients(*flat)
+    assert coef.size // filt.PAIR_COEFS == [1, 3, 4][CASCADES.index(cascades)]
+    got = _stream_pair(coef, *x)
+    for c, xi, yi in zip(flat, x, got, strict=True):
+        if c is None:
+            np.testing.assert_array_equal(yi, xi)
+            continue
+        b_a = c.reshape(-1, 5)
+        sos = np.hstack([b_a[:, :3], np.ones((b_a.shape[0], 1)), b_a[:, 3:]])
+        ref = sps.sosfilt(sos, xi)
+        assert np.max(np.abs(yi - ref)) <= 3e-12 * np.max(np.abs(ref))
+
+
 def llvm_allocates(func, *args) -> bool:
     """Whether the LLVM of `func` (compiled fresh, uncached, for `args`) calls numba's allocator
     (NRT_MemInfo_alloc*); cached code cannot be inspected, so a new dispatcher is built."""

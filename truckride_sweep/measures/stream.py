@@ -34,6 +34,7 @@ __all__ = [
     "SignalStats",
     "StreamLayout",
     "n_pairs",
+    "pair_entries",
     "put_weighted_pair",
     "replay",
     "statistics",
@@ -44,6 +45,7 @@ __all__ = [
     "stream_layout",
     "stream_patch",
     "stream_signal_pair",
+    "stream_signal_pair_at",
 ]
 
 # Layout vector ``lay`` (int64): a header, then three entries per pair of signal channels.
@@ -340,6 +342,15 @@ def stream_patch(acc, lay, j, patch, k, k0):
 
 
 @njit(nogil=True, cache=True, inline="always")
+def pair_entries(lay, p):
+    """Where signal pair `p` sits: (index in ``coef`` of its filter coefficients, index in
+    ``acc`` of its filter states, its number of filter stages, index in ``acc`` of its block
+    of sums), the arguments of `stream_signal_pair_at`. No validation."""
+    h = LAY_HEADER + LAY_PER_PAIR * p
+    return lay[h], lay[h + 1], lay[h + 2], lay[LAY_SIGNAL_BASE] + PAIR_SLOTS * p
+
+
+@njit(nogil=True, cache=True, inline="always")
 def stream_signal_pair(acc, lay, coef, p, xa, xb, k, k0):
     """Advance signal pair `p` (channels 2 p and 2 p + 1) by sample `k` of each, `xa` and `xb`,
     in a stream whose metric window starts at sample `k0`; return their weighted values of
@@ -352,6 +363,10 @@ def stream_signal_pair(acc, lay, coef, p, xa, xb, k, k0):
     sections pass it through). The idle partner of an odd last channel is fed 0. No
     validation.
     """
+    # Not `stream_signal_pair_at` of `pair_entries`: in this form the specialised kernels
+    # compile to the code they had before those two existed (their assembly checked the same;
+    # with the general kernel's changes their measures cost had moved from 1.2-1.5 % to
+    # 2.0-2.8 % of a step, measured, by the register allocation of the whole loop).
     h = LAY_HEADER + LAY_PER_PAIR * p
     ya, yb = sos_pair_step_at(coef, lay[h], acc, lay[h + 1], lay[h + 2], xa, xb)
     if k > k0:
@@ -359,6 +374,20 @@ def stream_signal_pair(acc, lay, coef, p, xa, xb, k, k0):
     elif k == k0:
         # y is of sample k0 - 1, outside the window; adding 0 leaves a sum as it is
         _add_squares_pair(acc, lay[LAY_SIGNAL_BASE] + PAIR_SLOTS * p, xa, xb, 0.0, 0.0)
+    return ya, yb
+
+
+@njit(nogil=True, cache=True, inline="always")
+def stream_signal_pair_at(acc, coef, c0, s0, n_stages, b, xa, xb, k, k0):
+    """`stream_signal_pair` of the pair whose `pair_entries` are (c0, s0, n_stages, b): for a
+    time loop that reads them once, before its first sample, instead of at every sample
+    from the layout."""
+    ya, yb = sos_pair_step_at(coef, c0, acc, s0, n_stages, xa, xb)
+    if k > k0:
+        _add_squares_pair(acc, b, xa, xb, ya, yb)
+    elif k == k0:
+        # y is of sample k0 - 1, outside the window; adding 0 leaves a sum as it is
+        _add_squares_pair(acc, b, xa, xb, 0.0, 0.0)
     return ya, yb
 
 

@@ -19,6 +19,7 @@ from truckride_sweep.measures.stream import (
     LAY_N_FORCE,
     LAY_N_SIGNAL,
     n_pairs,
+    pair_entries,
     put_weighted_pair,
     stream_close,
     stream_count,
@@ -26,6 +27,7 @@ from truckride_sweep.measures.stream import (
     stream_force,
     stream_patch,
     stream_signal_pair,
+    stream_signal_pair_at,
 )
 from truckride_sweep.model.contact import footprint_force, point_force
 from truckride_sweep.model.excitations import AX_OMEGA, axle_excitations
@@ -287,6 +289,28 @@ def _mix_sum(msp, mjp, mvp, dy, n_q, i):
     ``msp[i + 1]`` of the lists ``mjp``, ``mvp``) times the accelerations ``dy[n_q + j]``."""
     x = 0.0
     for m in range(msp[i], msp[i + 1]):
+        x += mvp[m] * dy[n_q + mjp[m]]
+    return x
+
+
+@njit(nogil=True, cache=True)
+def _mix_head(mix_s, mix_j, mix_v, i, n_signal):
+    """Signal `i`'s first mix entry and the rest of its row (`_mix_sum`'s lists): (column,
+    weight, first and end position of the rest); (0, 0.0, 0, 0) for a row without entries
+    and for the idle partner of an odd last signal (`_mix_head_sum` then gives 0)."""
+    if i >= n_signal or mix_s[i + 1] == mix_s[i]:
+        return 0, 0.0, 0, 0
+    m = mix_s[i]
+    return mix_j[m], mix_v[m], m + 1, mix_s[i + 1]
+
+
+@njit(nogil=True, cache=True, inline="always")
+def _mix_head_sum(j, v, m0, m1, mjp, mvp, dy, n_q):
+    """`_mix_sum` of a signal from its `_mix_head`: the same sum in the same order (0 + v q''_j
+    first, as the loop's first term; 0 x q''_0 = 0 for a row without entries, the
+    accelerations being finite where the stream is fed)."""
+    x = 0.0 + v * dy[n_q + j]
+    for m in range(m0, m1):
         x += mvp[m] * dy[n_q + mjp[m]]
     return x
 
@@ -587,6 +611,15 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 mix_v[n_mix] = sm[n_q * i + j]
                 n_mix += 1
     mix_s[n_signal] = n_mix
+    # Signal pair 0, the body's bounce and pitch of every vehicle (`simulate.stream_setup`):
+    # its layout entries and its rows' first mix entries, read once here. Read at every step
+    # through ``lay`` and the lists, they cost the stream half of its 4 % of a step (foot-print
+    # tires); the specialised kernels have them as constants. Further pairs are read in the
+    # loop.
+    c0_pair, s0_pair, stages_pair, b_pair = (pair_entries(lay, 0) if n_signal > 0
+                                             else (0, 0, 0, 0))
+    ja, va, ta0, ta1 = _mix_head(mix_s, mix_j, mix_v, 0, n_signal)
+    jb, vb, tb0, tb1 = _mix_head(mix_s, mix_j, mix_v, 1, n_signal)
     mjp = data_pointer(mix_j)
     mvp = data_pointer(mix_v)
     msp = data_pointer(mix_s)
@@ -712,12 +745,25 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
                 recording = True
                 to_record = record_every
             to_record -= 1
-        for p in range(n_pairs(n_signal)):
-            # Signals two by two (`stream_signal_pair`); an odd last one's partner gets 0.
+        # Signals two by two (`stream_signal_pair`); an odd last one's partner gets 0.
+        # The weighted values are the previous step's; pair 0 is read before the loop.
+        if n_signal > 0:
+            xa = _mix_head_sum(ja, va, ta0, ta1, mjp, mvp, dy, n_q)
+            xb = _mix_head_sum(jb, vb, tb0, tb1, mjp, mvp, dy, n_q)
+            if stages_pair == 2:
+                # A weighted pair's stages (the ISO 2631-1 filters have three or four sections
+                # at any rate): the count as a constant, the filter's loop unrolled.
+                wa, wb = stream_signal_pair_at(sa, sc, c0_pair, s0_pair, 2, b_pair, xa, xb,
+                                               step, window_start)
+            else:
+                wa, wb = stream_signal_pair_at(sa, sc, c0_pair, s0_pair, stages_pair, b_pair,
+                                               xa, xb, step, window_start)
+            if recorded_last:
+                put_weighted_pair(rec, w0, i_rec - 1, 0, n_signal, wa, wb)
+        for p in range(1, n_pairs(n_signal)):
             i = 2 * p
             xa = _mix_sum(msp, mjp, mvp, dy, n_q, i)
             xb = _mix_sum(msp, mjp, mvp, dy, n_q, i + 1) if i + 1 < n_signal else 0.0
-            # The weighted values are the previous step's (`stream_signal_pair`).
             wa, wb = stream_signal_pair(sa, sl, sc, p, xa, xb, step, window_start)
             if recorded_last:
                 put_weighted_pair(rec, w0, i_rec - 1, p, n_signal, wa, wb)

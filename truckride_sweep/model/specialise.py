@@ -252,8 +252,13 @@ def _stream_pattern(n_q: int, lay_b: bytes, mix_b: bytes, groups_b: bytes) -> tu
 #: The streaming block of `kernel.integrate` (its loops over the signal and force channels),
 #: which the specialised kernel replaces by the same sums and calls per channel with constant
 #: indices and the layout as a constant (`_stream_source`).
-_STREAM_BLOCK_START = "        for p in range(n_pairs(n_signal)):\n"
+_STREAM_BLOCK_START = ("        # Signals two by two (`stream_signal_pair`); an odd last one's "
+                       "partner gets 0.\n")
 _STREAM_BLOCK_END = "        stream_count(sa, sl, step, window_start)\n"
+#: What the general kernel reads of signal pair 0 before its time loop, for its streaming
+#: block alone: left out of the specialised kernels, whose code is then their own as before.
+_PAIR0_BLOCK_START = "    # Signal pair 0, the body's bounce and pitch"
+_PAIR0_BLOCK_END = "    jb, vb, tb0, tb1 = _mix_head(mix_s, mix_j, mix_v, 1, n_signal)\n"
 
 
 def _stream_source(structure: tuple) -> str:
@@ -313,15 +318,19 @@ def integrate_source(structure: tuple) -> str:
         "    # A point tire has no patch (its length is 0): its stream skips it.\n"
         "    patch = tire_model == TIRE_FOOTPRINT\n": "",
     }
-    for old in (*fixed, _STREAM_BLOCK_START, _STREAM_BLOCK_END):
+    blocks = ((_STREAM_BLOCK_START, _STREAM_BLOCK_END, _stream_source(structure)),
+              (_PAIR0_BLOCK_START, _PAIR0_BLOCK_END, ""))
+    for old in (*fixed, *(m for block in blocks for m in block[:2])):
         if src.count(old) != 1:
             raise RuntimeError(f"kernel.integrate's source changed: {old.strip()!r} is not "
                                "found once; update model/specialise.py")
     for old, new in fixed.items():
         src = src.replace(old, new)
-    a = src.index(_STREAM_BLOCK_START)
-    b = src.index(_STREAM_BLOCK_END) + len(_STREAM_BLOCK_END)
-    return src[:a] + _stream_source(structure) + src[b:]
+    for start, end, new in blocks:
+        a = src.index(start)
+        b = src.index(end) + len(end)
+        src = src[:a] + new + src[b:]
+    return src
 
 
 def module_source(structure: tuple) -> str:
