@@ -476,12 +476,14 @@ def test_packed_filters_and_states():
 
 #: Cascades of other lengths than an ISO weighting's (a pair of those has two stages, which the
 #: general kernel passes as a constant; other counts it passes as they are): none (one stage
-#: of identities), We then Wd (six sections: three stages), Wk then We (seven: four).
-CASCADES = [((), ()), (("We", "Wd"), ()), (("Wk", "We"), ("Wc",))]
+#: of identities), We then Wd (six sections: three stages), Wk then We (seven: four); each
+#: with its number of stages.
+CASCADES = [(((), ()), 1), ((("We", "Wd"), ()), 3), ((("Wk", "We"), ("Wc",)), 4)]
 
 
-@pytest.mark.parametrize("cascades", CASCADES, ids=["1-stage", "3-stage", "4-stage"])
-def test_any_number_of_stages_equals_the_cascade(cascades):
+@pytest.mark.parametrize(("cascades", "n_stages"), CASCADES,
+                         ids=["1-stage", "3-stage", "4-stage"])
+def test_any_number_of_stages_equals_the_cascade(cascades, n_stages):
     """Pairs of one, three and four stages give, lane by lane, scipy's sosfilt of the same
     sections in order (3e-12 of the output's peak, as `test_per_sample_update_equals_whole_
     record`; no sections: the input itself, exactly)."""
@@ -491,7 +493,7 @@ def test_any_number_of_stages_equals_the_cascade(cascades):
     flat = [np.concatenate([filt.weighting_coefficients(w, fs) for w in names]) if names
             else None for names in cascades]
     coef = filt.pair_coefficients(*flat)
-    assert coef.size // filt.PAIR_COEFS == [1, 3, 4][CASCADES.index(cascades)]
+    assert coef.size // filt.PAIR_COEFS == n_stages
     got = _stream_pair(coef, *x)
     for c, xi, yi in zip(flat, x, got, strict=True):
         if c is None:

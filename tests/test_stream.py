@@ -162,26 +162,29 @@ def test_a_stopped_runs_weighted_channels_end_with_its_last_step():
 
 #: Signals of any mix for the kernel's general stream: a row of two entries, a row of none and
 #: an odd last one (pair 0 is read before the time loop, the others in it; `kernel.integrate`),
-#: pair 0 weighted (two filter stages, passed as a constant) or not (one stage).
+#: pair 0 weighted (two filter stages, passed as a constant) or not (one stage); or the first
+#: signal alone (pair 0 with an idle partner).
 MIXED_SIGNALS = [(("two", "Wk"), ("none", "We"), ("third", "Wd")),
-                 (("two", None), ("none", None), ("third", "Wd"))]
+                 (("two", None), ("none", None), ("third", "Wd")),
+                 (("two", "Wk"),)]
 
 
-@pytest.mark.parametrize("signals", MIXED_SIGNALS, ids=["weighted", "unweighted"])
+@pytest.mark.parametrize("signals", MIXED_SIGNALS, ids=["weighted", "unweighted", "alone"])
 def test_kernel_streams_signals_of_any_mix(signals):
     """The general kernel fed three signals of arbitrary mix rows (bounce 0.7 z'' - 1.3
-    theta''; a row of zeros; 2 theta'' alone, an odd last signal): each signal's rms equals
-    numpy's of the same mix of the recorded accelerations over the window (1e-12, as the
-    module docstring; the mix rounds as fused multiply-adds in the kernel); the row of zeros
-    gives 0 exactly; the weighted records equal sosfilt of those signals from t = 0 to 1e-11 of
-    their peak (`test_kernel_records_its_filters_outputs`; an unweighted one, the signal, to
-    1e-12) and their weighted rms is numpy's of those records (1e-12)."""
+    theta''; a row of zeros; 2 theta'' alone, an odd last signal), or the first alone: each
+    signal's rms equals numpy's of the same mix of the recorded accelerations over the window
+    (1e-12, as the module docstring; the mix rounds as fused multiply-adds in the kernel); the
+    row of zeros gives 0 exactly; the weighted records equal sosfilt of those signals from
+    t = 0 to 1e-11 of their peak (`test_kernel_records_its_filters_outputs`; an unweighted one,
+    the signal, to 1e-12) and their weighted rms is numpy's of those records (1e-12)."""
     run = prepare_run(TRUCK, "medium", speed_kmh=80, duration_s=4.0, run_in_s=1.0)
     model, fs = run.call.model, 1.0 / run.span.dt_s
     n = model.n_dof
     rows = np.zeros((3, n))
     rows[0, model.dof("z")], rows[0, model.dof("theta")] = 0.7, -1.3
     rows[2, model.dof("theta")] = 2.0
+    rows = rows[:len(signals)]
     layout = stream.stream_layout(run.call.layout.forces, signals, fs)
     base = int(run.call.layout.lay[stream.LAY_FORCE_BASE])
     refs = [run.call.acc[base + stream.FORCE_SLOTS * j + stream.F_REF]
@@ -206,8 +209,10 @@ def test_kernel_streams_signals_of_any_mix(signals):
         assert np.max(np.abs(weighted[i] - ref)) <= 1e-11 * max(np.max(np.abs(ref)), 1e-300)
         assert stats[name].rms_weighted == pytest.approx(
             np.sqrt(np.mean(weighted[i, k0:] ** 2)), rel=REL, abs=1e-300)
-    assert stats["none"].rms == 0.0 and not weighted[1].any()
-    assert stats["two"].rms > 0.0 and stats["third"].rms > 0.0
+    assert stats["two"].rms > 0.0
+    if len(signals) > 1:
+        assert stats["none"].rms == 0.0 and not weighted[1].any()
+        assert stats["third"].rms > 0.0
 
 
 def test_record_false_gives_the_same_measures_and_no_channels():
