@@ -28,7 +28,13 @@ from truckride_sweep.measures import stream
 from truckride_sweep.measures.filters import weighting_sos
 from truckride_sweep.measures.metrics import job_measures, measure_names
 from truckride_sweep.model.assembly import model_of
-from truckride_sweep.model.kernel import ARGS, STATUS_OK, STATUS_TIRE_FORCE, channel_layout
+from truckride_sweep.model.kernel import (
+    ARGS,
+    STATUS_OK,
+    STATUS_TIRE_FORCE,
+    channel_layout,
+    named_args,
+)
 from truckride_sweep.model.simulate import prepare_run, simulate
 from truckride_sweep.model.vehicle import get_preset
 from truckride_sweep.roads.synthesis import synthesize_iso8608
@@ -190,7 +196,7 @@ def test_kernel_streams_signals_of_any_mix(signals):
     refs = [run.call.acc[base + stream.FORCE_SLOTS * j + stream.F_REF]
             for j in range(len(layout.forces))]
     acc = layout.new_accumulator(refs)
-    args = dict(zip(ARGS, run.call.args, strict=True))
+    args = named_args(run.call.args)
     args.update(acc=acc, lay=layout.lay, coef=layout.coef, mix=rows.ravel())
     rec, status, *_ = run.integrate(*args.values())
     assert status == STATUS_OK

@@ -365,7 +365,7 @@ def stream_signal_pair(acc, lay, coef, p, xa, xb, k, k0):
     """
     # Not `stream_signal_pair_at` of `pair_entries`: in this form the specialised kernels
     # compile to the code they had before those two existed (their assembly checked the same;
-    # with the general kernel's changes their measures cost had moved from 1.2-1.5 % to
+    # with the general kernel's changes their measures cost had moved from 0.7-1.5 % to
     # 2.0-2.8 % of a step, measured, by the register allocation of the whole loop).
     h = LAY_HEADER + LAY_PER_PAIR * p
     ya, yb = sos_pair_step_at(coef, lay[h], acc, lay[h + 1], lay[h + 2], xa, xb)

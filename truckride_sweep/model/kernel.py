@@ -832,5 +832,10 @@ def integrate(road_z, dx, aux, n_q, el_i, el_f, ts_i, ts_f, pipes_i, pipes_f, ch
 #: replace one argument of it (`model.specialise`, benchmarks, tests) without counting.
 ARGS = tuple(inspect.signature(integrate.py_func).parameters)
 
+
+def named_args(args: tuple) -> dict:
+    """A built call's arguments (`simulate.KernelCall.args`) by their names in `ARGS`."""
+    return dict(zip(ARGS, args, strict=True))
+
 # Before any cached function of this folder is loaded (core/jitcache.py says why).
 refresh_cache_of(integrate)

@@ -230,7 +230,11 @@ def stream_structure(args: tuple) -> tuple:
     """The stream part of a call's structure: the stream layout ``lay`` (channel counts,
     offsets and filter sections), the non-zero pattern of each signal's ``mix`` row and the
     force groups (`kernel.integrate`'s ``lay``, ``mix``, ``groups``)."""
-    a = dict(zip(kernel.ARGS, args, strict=True))
+    return _stream_of(kernel.named_args(args))
+
+
+def _stream_of(a: dict) -> tuple:
+    """`stream_structure` of a call's arguments by name (`kernel.named_args`)."""
     lay, mix, groups = a["lay"], a["mix"], a["groups"]
     # A sweep's jobs of one vehicle share their stream: the pattern is found once.
     return _stream_pattern(int(a["n_q"]), np.asarray(lay, dtype=np.int64).tobytes(),
@@ -411,11 +415,11 @@ def _load(structure: tuple):
 def structure_of_call(args: tuple) -> tuple:
     """The whole structure of a `kernel.integrate` call: `structure_of` its vehicle tables
     and tire model, then its `stream_structure`."""
-    a = dict(zip(kernel.ARGS, args, strict=True))
+    a = kernel.named_args(args)
     tables = tuple(a[n] for n in ("el_i", "el_f", "ts_i", "ts_f", "pipes_i", "pipes_f",
                                   "chunk_i", "chunk_v"))
     return structure_of(tables, int(a["n_q"]), int(a["y_init"].shape[0]),
-                        int(a["ax_f"].shape[0]), int(a["tire_model"])) + (stream_structure(args),)
+                        int(a["ax_f"].shape[0]), int(a["tire_model"])) + (_stream_of(a),)
 
 
 def specialised_integrate(structure: tuple):
